@@ -7,7 +7,9 @@ for both (the script re-executes itself with it). The reference runs in its own 
 (`tests/reference/setup_ref_env.sh .venv-ref`, built here if missing) through
 `benchmarks/reference_step_time.py`, which also writes the inputs we are timed on. Our language-using
 models run a frozen LM of DistilBERT's shape every step, as the reference does ("ours"), and again
-with the LM's features cached, which is how our training reads them ("ours_cached"). Rounds
+with the LM's features cached, which is how our training reads them ("ours_cached"), and with the
+transformer blocks compiled as well (`models.compile_blocks`, the paper recipes' `compile: true`:
+"ours_cached_compiled"; "ours_compiled" for R-MVP, which has no language). Rounds
 alternate reference and ours, so drift on the shared machine hits both; medians over all steps.
 Prints one JSON object with the medians and the ratios reference / ours. "gemm_only" is the self time of
 the matrix products alone in one of our cached steps (torch.profiler): the reference's step divided by it
@@ -59,13 +61,16 @@ def batch_for(name: str, x: dict) -> dict:
     return {**b, "frames": t["img"] if name == "v-cond" else t["imgs2"]}
 
 
-def time_ours(name: str, x: dict, steps: int, warmup: int, cached: bool) -> list[float]:
+def time_ours(name: str, x: dict, steps: int, warmup: int, cached: bool, compiled: bool = False) -> list[float]:
     torch.manual_seed(1)
     model = models.build(models.preset(name, language="random", language_config=dict(DISTILBERT))).train()
     batch = batch_for(name, x)
     if cached:
         with torch.no_grad():
             batch["lang_features"] = model.lm(batch["input_ids"], batch["attention_mask"])
+    if compiled:
+        models.compile_blocks(model)
+        warmup += 1                      # the first step compiles
     out = []
     for i in range(warmup + steps):
         t = time.perf_counter()
@@ -107,7 +112,8 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(2)
     names = a.models.split(",")
-    times = {n: {"reference": [], "ours": [], "ours_cached": [], "gemm_only": []} for n in names}
+    times = {n: {"reference": [], "ours": [], "ours_cached": [], "ours_compiled": [], "ours_cached_compiled": [],
+                 "gemm_only": []} for n in names}
     with tempfile.TemporaryDirectory() as tmp:
         inputs = Path(tmp) / "inputs.npz"
         for _ in range(a.rounds):
@@ -119,6 +125,8 @@ def main() -> None:
                 times[n]["ours"] += time_ours(n, x, a.steps, a.warmup, cached=False)
                 if n != "r-mvp":
                     times[n]["ours_cached"] += time_ours(n, x, a.steps, a.warmup, cached=True)
+                key = "ours_compiled" if n == "r-mvp" else "ours_cached_compiled"
+                times[n][key] += time_ours(n, x, a.steps, a.warmup, cached=n != "r-mvp", compiled=True)
                 times[n]["gemm_only"].append(gemm_seconds(n, x))
     result = {"benchmark": "model_step_time", "batch": 8, "resolution": 224, "size": "ViT-S", "dtype": "fp32",
               "threads": 2, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "target_speedup": 2.0}

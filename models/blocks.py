@@ -68,11 +68,18 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(dim, 3 * dim)
         self.proj = nn.Linear(dim, dim)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def split_heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """[B, N, D] -> q, k, v, each [B, heads, N, D / heads]."""
         B, N, D = x.shape
-        q, k, v = self.qkv(x).view(B, N, 3, self.heads, D // self.heads).permute(2, 0, 3, 1, 4)
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
-        return self.proj(out.transpose(1, 2).reshape(B, N, D))
+        return self.qkv(x).view(B, N, 3, self.heads, D // self.heads).permute(2, 0, 3, 1, 4).unbind(0)
+
+    def merge_heads(self, out: torch.Tensor) -> torch.Tensor:
+        B, H, N, Dh = out.shape
+        return self.proj(out.transpose(1, 2).reshape(B, N, H * Dh))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        q, k, v = self.split_heads(x)
+        return self.merge_heads(F.scaled_dot_product_attention(q, k, v, attn_mask=mask))
 
 
 class Block(nn.Module):
@@ -92,9 +99,40 @@ class Block(nn.Module):
                                      nn.Linear(hidden, dim))
             self.layer_scale_attn = self.layer_scale_mlp = nn.Identity()
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None, words: torch.Tensor | None = None,
+                rows: torch.Tensor | None = None):
+        """x [B, N, D] under the SDPA `mask`. With `words` [G, L, D] (of batch rows `rows`; None = all B),
+        the prefix-LM pattern as two streams: x attends to itself only (no mask), words attend to
+        [their row's x; words] under `mask` [G, 1, L, N + L]; returns (x, words). That equals one pass
+        over the concatenation with the (N + L)^2 prefix mask, but rows without words cost nothing."""
+        if words is not None:
+            return self._prefix_lm(x, words, rows, mask)
         x = x + self.layer_scale_attn(self.attn(self.pre_norm_attn(x), mask))
+        return self.feed_forward(x)
+
+    def feed_forward(self, x: torch.Tensor) -> torch.Tensor:
         return x + self.layer_scale_mlp(self.mlp(self.pre_norm_mlp(x)))
+
+    def _prefix_lm(self, prefix: torch.Tensor, words: torch.Tensor, rows: torch.Tensor | None,
+                   word_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        q, k, v = self.attn.split_heads(self.pre_norm_attn(prefix))
+        qw, kw, vw = self.attn.split_heads(self.pre_norm_attn(words))
+        kp, vp = (k, v) if rows is None else (k[rows], v[rows])
+        out_w = F.scaled_dot_product_attention(qw, torch.cat([kp, kw], 2), torch.cat([vp, vw], 2),
+                                               attn_mask=word_mask)
+        prefix = prefix + self.layer_scale_attn(self.attn.merge_heads(F.scaled_dot_product_attention(q, k, v)))
+        words = words + self.layer_scale_attn(self.attn.merge_heads(out_w))
+        return self.feed_forward(prefix), self.feed_forward(words)
+
+
+def compile_blocks(model: nn.Module, **options) -> int:
+    """`torch.compile` every transformer block in place (regional compilation: one graph serves all
+    blocks of a shape, so it compiles in seconds, and fuses the norms, activations and residuals
+    around the matrix products). Returns the number of blocks compiled."""
+    blocks = [m for m in model.modules() if isinstance(m, Block)]
+    for b in blocks:
+        b.compile(**options)
+    return len(blocks)
 
 
 def attention_mask(keep: torch.Tensor | None, dtype: torch.dtype, reference_compat: bool = False,

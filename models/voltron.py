@@ -11,7 +11,9 @@ caption, predicted word by word under a prefix mask (patches see patches; word t
 words <= t), while the encoder gets the <NULL> caption for those generation examples.
 
 `reference_compat=True` reproduces the authors' numerics (query-row padding masks, the LM loss over
-the [SEP] -> [PAD] step); the default fixes both (reference notes section 6: items 1 and 7).
+the [SEP] -> [PAD] step); the default fixes both (reference notes section 6: items 1 and 7). Same
+losses for less work: training drops caption columns no example uses (default mode: padding is
+inert there) and decodes words only for the examples that generate (`Block`'s two-stream prefix LM).
 """
 from __future__ import annotations
 
@@ -115,8 +117,9 @@ class Voltron(nn.Module):
 
     # --- decoder -------------------------------------------------------------------------------------
     def forward_decoder(self, visible: torch.Tensor, restore: torch.Tensor, gen: torch.Tensor | None = None,
-                        gen_mask: torch.Tensor | None = None):
-        """visible [B, k, M, D] -> patch predictions [B, k, N, P*P*3] (+ language logits [B, L, V])."""
+                        gen_mask: torch.Tensor | None = None, gen_rows: torch.Tensor | None = None):
+        """visible [B, k, M, D] -> patch predictions [B, k, N, P*P*3] (+ language logits [G, L, V] for the
+        generation inputs `gen` [G, L, lm.dim] of batch rows `gen_rows`, None = all B)."""
         B, k, M, _ = visible.shape
         x = self.encoder2decoder(visible)
         x = torch.cat([x, self.mask_token[:, None].expand(B, k, self.n_patches - M, -1)], dim=2)
@@ -124,20 +127,20 @@ class Voltron(nn.Module):
         if self.k == 2:
             x = x + self.ctx_dec_pe
         x = x.reshape(B, k * self.n_patches, -1)
-        mask = None
-        if gen is not None:
-            n, L = x.shape[1], gen.shape[1]
-            x = torch.cat([x, self.lang2decoder(gen)], dim=1)
-            allowed = torch.ones(n + L, n + L, dtype=torch.bool, device=x.device).tril()
-            allowed[:n, :n] = True
-            keep = torch.cat([torch.ones(B, n, dtype=torch.bool, device=x.device), gen_mask.bool()], dim=1)
-            mask = attention_mask(keep, x.dtype, self.cfg.reference_compat, allowed)
-        for block in self.decoder_blocks:
-            x = block(x, mask)
-        x = self.decoder_norm(x)
-        n = k * self.n_patches
-        patches = self.decoder_prediction(x[:, :n]).view(B, k, self.n_patches, -1)
-        return patches, (self.decoder_lang_prediction(x[:, n:]) if gen is not None else None)
+        logits = None
+        if gen is None:
+            for block in self.decoder_blocks:
+                x = block(x)
+        else:    # prefix LM: patches see patches; word t sees all patches and words <= t
+            words, L = self.lang2decoder(gen), gen.shape[1]
+            causal = attention_mask(gen_mask.bool(), x.dtype,
+                                    allowed=torch.ones(L, L, dtype=torch.bool, device=x.device).tril())
+            mask = torch.cat([causal.new_ones(*causal.shape[:3], x.shape[1]), causal], dim=-1)
+            for block in self.decoder_blocks:
+                x, words = block(x, mask, words, gen_rows)
+            logits = self.decoder_lang_prediction(self.decoder_norm(words))
+        patches = self.decoder_prediction(self.decoder_norm(x)).view(B, k, self.n_patches, -1)
+        return patches, logits
 
     # --- losses --------------------------------------------------------------------------------------
     def reconstruction_loss(self, frames: torch.Tensor, pred: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -145,15 +148,20 @@ class Voltron(nn.Module):
         losses = [masked_mse(pred[:, f], normalized_targets(frames[:, f], self.patch), mask) for f in range(self.k)]
         return sum(losses) / self.k
 
-    def language_loss(self, logits: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor,
-                      weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Next-token cross-entropy averaged per caption, then over generation examples (weight 1).
+    def language_loss(self, logits: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Next-token cross-entropy averaged per caption, then over the generating captions given.
         Fixed mode counts real target tokens only; compat also trains the step after [SEP]."""
         ce = F.cross_entropy(logits[:, :-1].transpose(1, 2), ids[:, 1:], reduction="none")
         tok = (mask[:, :-1] if self.cfg.reference_compat else mask[:, 1:]).to(ce.dtype)
         per_example = (ce * tok).sum(1) / tok.sum(1).clamp(min=1)
-        w = weight.to(ce.dtype)
-        return (per_example * w).sum() / (1e-8 + w.sum()), per_example
+        return per_example.sum() / (1e-8 + per_example.shape[0])
+
+    def _trim(self, ids: torch.Tensor, mask: torch.Tensor, *feats: torch.Tensor, extra: int = 0):
+        """Drop trailing columns no caption uses (+ `extra` more, for the step after [SEP]). Exact when
+        padded keys are masked: padding then changes nothing that is kept."""
+        used = mask.bool().any(0).nonzero()
+        n = min(int(used.max()) + 1 + extra if len(used) else 1, mask.shape[1])
+        return (ids[:, :n], mask[:, :n], *(f[:, :n] if f is not None else None for f in feats))
 
     # --- the training forward ------------------------------------------------------------------------
     def forward(self, batch: dict, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
@@ -162,30 +170,32 @@ class Voltron(nn.Module):
         keep_idx, restore, mask = random_masking(self.n_patches, B, self.cfg.mask_ratio, frames.device,
                                                  noise=batch.get("noise"), generator=generator)
         visible = gather_tokens(self._patch_tokens(frames), keep_idx)
-        lang = lang_mask = gen = gen_mask = weight = None
+        lang = lang_mask = gen = gen_mask = rows = None
         if self.has_language:
             ids, lang_mask = batch["input_ids"], batch["attention_mask"]
             features = batch.get("lang_features")
             if self.generates:
                 weight = batch["generate"].bool()
+                rows = weight.nonzero().squeeze(1)                          # the examples that generate
+                if len(rows):
+                    gen, gen_mask = self._trim(ids[rows], lang_mask[rows], extra=1)
                 null_ids, null_mask = null_language(B, ids.shape[1], ids.device)
-                gen, gen_mask = ids, lang_mask                               # the caption to generate
-                w = weight[:, None]
+                w = weight[:, None]                                        # they condition on <NULL>
                 ids, lang_mask = torch.where(w, null_ids, ids), torch.where(w, null_mask, lang_mask)
-                if features is not None:                                   # conditioning input: <NULL> if generating
-                    null_feats = self.lm(null_ids[:1], null_mask[:1]).to(features.dtype)
-                    features = torch.where(w[:, :, None], null_feats, features)
-                gen_ids = torch.where(w, gen, null_ids)
-                gen_mask = torch.where(w, gen_mask, null_mask)
-                gen_tokens = self.lm.embed(gen_ids)
+            if not self.cfg.reference_compat:       # compat: valid tokens attend to padding, keep it all
+                ids, lang_mask, features = self._trim(ids, lang_mask, features)
+            if self.generates and features is not None:                    # <NULL>'s features, as wide
+                n = ids.shape[1]
+                null_feats = self.lm(null_ids[:1, :n], null_mask[:1, :n]).to(features.dtype)
+                features = torch.where(w[:, :, None], null_feats, features)
             lang = self._language(ids, lang_mask, features)
         latent, _ = self.forward_encoder(visible, lang, lang_mask)
-        pred, logits = self.forward_decoder(latent, restore, gen_tokens if self.generates else None,
-                                            gen_mask if self.generates else None)
+        pred, logits = self.forward_decoder(latent, restore, None if gen is None else self.lm.embed(gen),
+                                            gen_mask, rows)
         out = {"recon": self.reconstruction_loss(frames, pred, mask)}
         out["loss"] = self.cfg.recon_weight * out["recon"]
         if self.generates:
-            lm_loss, _ = self.language_loss(logits, gen_ids, gen_mask, weight)
+            lm_loss = self.language_loss(logits, gen, gen_mask) if gen is not None else pred.new_zeros(())
             out.update(lm=lm_loss, ppl=torch.exp(lm_loss.detach()), gen_fraction=weight.float().mean())
             out["loss"] = out["loss"] + self.cfg.lm_weight * lm_loss
         return out
@@ -233,7 +243,7 @@ class Voltron(nn.Module):
         B, U = x.shape[0], len(utterances)
         ids0, mask0 = null_language(B, self.cfg.max_lang_len, x.device)
         latent, _ = self.forward_encoder(self._patch_tokens(x), self._language(ids0, mask0), mask0)
-        ids, mask = self.tokenize(utterances, x.device)
+        ids, mask = self._trim(*self.tokenize(utterances, x.device), extra=1)
         latent = latent.repeat_interleave(U, 0)
         ids, mask = ids.repeat(B, 1), mask.repeat(B, 1)
         restore = torch.arange(self.n_patches, device=x.device).expand(B * U, -1)

@@ -3,10 +3,12 @@ import math
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 import models
-from models.blocks import attention_mask
+from models.blocks import Block, attention_mask
 from models.language import null_language
+from models.patches import gather_tokens, random_masking
 
 RES = 64
 
@@ -124,6 +126,68 @@ def test_prefix_mask_blocks_future_words():
     allowed = torch.ones(5, 5, dtype=torch.bool).tril()
     mask = attention_mask(torch.tensor([[True, True, True, False, False]]), torch.float32, False, allowed)
     assert mask[0, 0].tolist()[2] == [True, True, True, False, False]
+
+
+def test_two_stream_prefix_lm_equals_one_masked_pass():
+    """Block(x, mask, words, rows) == Block on [x; words] under the (N + L)^2 prefix mask, for the rows
+    with words (real word rows); rows without words are a plain unmasked pass."""
+    torch.manual_seed(0)
+    block = Block(32, 4)
+    B, N, L = 3, 10, 6
+    x, words, rows = torch.randn(B, N, 32), torch.randn(2, L, 32), torch.tensor([0, 2])
+    keep = torch.ones(2, L, dtype=torch.bool)
+    keep[0, 4:] = False
+    allowed = torch.ones(N + L, N + L, dtype=torch.bool).tril()
+    allowed[:N, :N] = True
+    joint = block(torch.cat([x[rows], words], 1),
+                  attention_mask(torch.cat([torch.ones(2, N, dtype=torch.bool), keep], 1), torch.float32,
+                                 allowed=allowed))
+    causal = attention_mask(keep, torch.float32, allowed=torch.ones(L, L, dtype=torch.bool).tril())
+    xs, ws = block(x, torch.cat([causal.new_ones(2, 1, L, N), causal], -1), words, rows)
+    assert torch.allclose(xs[rows], joint[:, :N], atol=1e-6)
+    assert torch.allclose(ws[keep], joint[:, N:][keep], atol=1e-6)
+    assert torch.allclose(xs[1], block(x[1:2])[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["v-cond", "v-gen"])
+def test_training_loss_equals_the_full_padding_computation(name):
+    """The training forward trims padding columns no caption uses and runs the language decoder on
+    generating rows only; in the default (key-masked) mode both are exact: same losses as the
+    full 20-column computation over every row."""
+    torch.manual_seed(0)
+    m = models.build(cfg(name)).eval()
+    b = batch_for(m)
+    ids, mask, B = b["input_ids"], b["attention_mask"], 3
+    keep_idx, restore, patch_mask = random_masking(m.n_patches, B, m.cfg.mask_ratio, "cpu", noise=b["noise"])
+    frames = b["frames"]
+    visible = gather_tokens(m._patch_tokens(frames), keep_idx)
+    w = b["generate"][:, None] if name == "v-gen" else torch.zeros(B, 1, dtype=torch.bool)
+    null_ids, null_mask = null_language(B, 20)
+    con_ids, con_mask = torch.where(w, null_ids, ids), torch.where(w, null_mask, mask)
+    with torch.no_grad():
+        out = m(b)
+        latent, _ = m.forward_encoder(visible, m._language(con_ids, con_mask), con_mask)
+        gen_ids, gen_mask = torch.where(w, ids, null_ids), torch.where(w, mask, null_mask)
+        pred, logits = m.forward_decoder(latent, restore, m.lm.embed(gen_ids) if name == "v-gen" else None,
+                                         gen_mask)
+    assert torch.allclose(out["recon"], m.reconstruction_loss(frames, pred, patch_mask), atol=1e-6)
+    if name == "v-gen":
+        ce = F.cross_entropy(logits[:, :-1].transpose(1, 2), gen_ids[:, 1:], reduction="none")
+        tok = gen_mask[:, 1:].float()
+        per_example = (ce * tok).sum(1) / tok.sum(1).clamp(min=1)
+        lm = (per_example * w[:, 0]).sum() / (1e-8 + w.sum())
+        assert torch.allclose(out["lm"], lm, atol=1e-5)
+
+
+def test_compiled_blocks_train_to_the_same_loss():
+    torch.manual_seed(0)
+    m = models.build(cfg("v-gen"))
+    b = batch_for(m)
+    eager = m(b)["loss"]
+    assert models.compile_blocks(m) == m.cfg.depth + m.cfg.decoder_depth
+    compiled = m(b)["loss"]
+    compiled.backward()
+    assert torch.allclose(eager, compiled, atol=1e-5) and m.encoder_blocks[0].attn.qkv.weight.grad is not None
 
 
 def test_generation_examples_condition_on_null_and_cached_features_match():

@@ -41,6 +41,23 @@ def test_every_model_fits_a_few_steps_and_exports(data, name, tmp_path):
     assert type(exported).__name__ == type(module.net).__name__
 
 
+def test_compiled_blocks_fit_like_eager_ones(data):
+    """`compile: true` (the paper recipes) inside Lightning's deterministic mode: the same losses."""
+    m, s = data
+    losses = []
+    for compile in (False, True):
+        L.seed_everything(3)
+        module = PretrainModule(model="v-cond", size="tiny", resolution=64, warmup_epochs=1, max_epochs=1,
+                                compile=compile)
+        trainer = L.Trainer(max_epochs=1, limit_train_batches=2, limit_val_batches=0, accelerator="cpu",
+                            logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                            reload_dataloaders_every_n_epochs=1, use_distributed_sampler=False,
+                            deterministic=True)
+        trainer.fit(module, PretrainData(str(m), str(s), batch_size=4, resolution=64))
+        losses.append(trainer.logged_metrics["train/loss_epoch"].item())
+    assert losses[1] == pytest.approx(losses[0], abs=1e-5)
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=[f"{c.parent.name}/{c.stem}" for c in CONFIGS])
 def test_configs_parse_with_print_config(config, capsys):
     with pytest.raises(SystemExit) as e:

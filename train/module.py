@@ -24,12 +24,16 @@ class PretrainModule(L.LightningModule):
                  warmup_epochs: float = 20, max_epochs: int = 400, weight_decay: float = 0.05,
                  betas: tuple[float, float] = (0.9, 0.95), optimizer: str = "adamw", schedule: str = "cosine",
                  decay_tokens: bool = False, effective_batch: int | None = None, export_dir: str | None = None,
-                 metrics_file: str | None = None, seed: int = 0):
+                 metrics_file: str | None = None, seed: int = 0, compile: bool = False):
         """`lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam, schedule cosine (ViT) or
-        constant (RN50)). `effective_batch` defaults to batch x devices x accumulation."""
+        constant (RN50)). `effective_batch` defaults to batch x devices x accumulation. `compile`
+        compiles the transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU):
+        about a quarter off a ViT-S step for seconds of compile time (benchmarks/model_step_time.py)."""
         super().__init__()
         self.save_hyperparameters()
         self.net = models.build(models.preset(model, size=size, language=language, resolution=resolution))
+        if compile:
+            models.compile_blocks(self.net)
         self._t0 = None
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:

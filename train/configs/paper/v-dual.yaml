@@ -13,6 +13,7 @@ model:
   warmup_epochs: 20
   max_epochs: 400
   effective_batch: 1024
+  compile: true             # models.compile_blocks: fused norms/activations around the GEMMs
   export_dir: runs/paper/v-dual/export
   metrics_file: runs/paper/v-dual/metrics.json
 data:
