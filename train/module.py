@@ -28,7 +28,8 @@ class PretrainModule(L.LightningModule):
         """`lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam, schedule cosine (ViT) or
         constant (RN50)). `effective_batch` defaults to batch x devices x accumulation. `compile`
         compiles the transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU):
-        about a quarter off a ViT-S step for seconds of compile time (benchmarks/model_step_time.py)."""
+        10-25 % off a ViT-S Voltron step for seconds of compile time (on by default in the paper
+        recipes of the Voltron-block models; ViT-block models gain little: benchmarks/model_step_time.py)."""
         super().__init__()
         self.save_hyperparameters()
         self.net = models.build(models.preset(model, size=size, language=language, resolution=resolution))

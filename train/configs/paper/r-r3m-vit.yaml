@@ -13,7 +13,6 @@ model:
   warmup_epochs: 20
   max_epochs: 400
   effective_batch: 1024
-  compile: true             # models.compile_blocks: fused norms/activations around the GEMMs
   export_dir: runs/paper/r-r3m-vit/export
   metrics_file: runs/paper/r-r3m-vit/metrics.json
   optimizer: adam
