@@ -135,29 +135,23 @@ def compile_blocks(model: nn.Module, **options) -> int:
     return len(blocks)
 
 
-def attention_mask(keep: torch.Tensor | None, dtype: torch.dtype, reference_compat: bool = False,
-                   allowed: torch.Tensor | None = None) -> torch.Tensor | None:
+def attention_mask(keep: torch.Tensor, dtype: torch.dtype, reference_compat: bool = False,
+                   allowed: torch.Tensor | None = None) -> torch.Tensor:
     """The SDPA mask for tokens `keep` [B, N] (True = real token) and an optional [N, N] pattern
-    `allowed` (True = query may attend to key, e.g. the prefix-LM mask).
+    `allowed` (True = query may attend to key, e.g. causal).
 
     Default: a boolean mask of shape [B, 1, N, N] that blocks padded keys (and what `allowed`
     forbids); query rows of padded tokens keep at least their allowed keys so no row is empty.
-    `reference_compat`: an additive float mask that fills every forbidden entry *and the whole row of
-    each padded query* with the dtype's minimum, as the authors' code does.
+    `reference_compat` (the encoder's, so no `allowed`): an additive float mask that fills the whole
+    row of each padded query with the dtype's minimum, as the authors' code does.
     """
-    if keep is None and allowed is None:
-        return None
     if reference_compat:
-        ok = torch.ones(1, 1, 1, 1, dtype=torch.bool, device=(keep if keep is not None else allowed).device)
         if allowed is not None:
-            ok = ok & allowed[None, None]
-        if keep is not None:
-            ok = ok & keep[:, None, :, None]                      # blanks query rows
-        return torch.zeros(ok.shape, dtype=dtype, device=ok.device).masked_fill(~ok, torch.finfo(dtype).min)
-    ok = keep[:, None, None, :] if keep is not None else None   # blocks keys
+            raise ValueError("the authors' mask is the encoder's: it takes no `allowed` pattern")
+        blank = ~keep[:, None, :, None]                              # blanks query rows
+        return torch.zeros(blank.shape, dtype=dtype, device=keep.device).masked_fill(blank, torch.finfo(dtype).min)
+    ok = keep[:, None, None, :]                                      # blocks keys
+    fallback = torch.ones_like(ok) if allowed is None else allowed[None, None]
     if allowed is not None:
-        ok = allowed[None, None] if ok is None else ok & allowed[None, None]
-    if keep is not None:                                         # a padded query keeps its allowed keys
-        fallback = allowed[None, None] if allowed is not None else torch.ones_like(ok)
-        ok = torch.where(keep[:, None, :, None], ok, fallback)
-    return ok
+        ok = ok & allowed[None, None]
+    return torch.where(keep[:, None, :, None], ok, fallback)     # a padded query keeps its allowed keys

@@ -154,7 +154,7 @@ class Voltron(nn.Module):
         ce = F.cross_entropy(logits[:, :-1].transpose(1, 2), ids[:, 1:], reduction="none")
         tok = (mask[:, :-1] if self.cfg.reference_compat else mask[:, 1:]).to(ce.dtype)
         per_example = (ce * tok).sum(1) / tok.sum(1).clamp(min=1)
-        return per_example.sum() / (1e-8 + per_example.shape[0])
+        return per_example.mean()
 
     def _trim(self, ids: torch.Tensor, mask: torch.Tensor, *feats: torch.Tensor, extra: int = 0):
         """Drop trailing columns no caption uses (+ `extra` more, for the step after [SEP]). Exact when

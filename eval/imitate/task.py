@@ -82,8 +82,7 @@ def build(featurizer, ex: Examples, cfg: ImitateConfig, pathway, cache, log):
         load_item = lambda i: (ex.inputs[i], None)  # noqa: E731
     table, path, hit = features("imitate", featurizer, items=n, load_item=load_item, index=index, texts=texts,
                                 data_digest=ex.digest(), pathway=pathway, cache=cache,
-                                preprocessing=f"{PREPROCESSING}:{cfg.camera}:{cfg.resolution}"
-                                + (":context=first" if getattr(featurizer, "n_frames", 1) == 2 else ""))
+                                preprocessing=f"{PREPROCESSING}:{cfg.camera}:{cfg.resolution}")   # pairs: in the digest
     log(f"imitate: {len(ex)} examples, features {tuple(table.tokens.shape)} "
         f"({'cached' if hit else 'computed'}: {path})")
     torch.manual_seed(cfg.seed)
