@@ -106,11 +106,11 @@ stages:
             x: step
             y: train/loss_step
 
-  # --- evaluation (issue 5): proxy datasets in the real formats, then every model on every task ---
+  # --- evaluation: proxy datasets in the real formats, then every model and baseline on every task ---
   proxy-grasp:
     cmd: >-
       python -m eval.data grasp --out data/eval/grasp --n-train ${proxy.grasp.n_train}
-      --n-test ${proxy.grasp.n_test} --seed ${proxy.grasp.seed}
+      --n-test ${proxy.grasp.n_test} --seed ${proxy.grasp.seed} --workers ${workers}
     deps:
       - eval/data/grasp.py
       - eval/data/files.py
@@ -122,7 +122,9 @@ stages:
       - data/eval/grasp
 
   proxy-refer:
-    cmd: python -m eval.data refer --out data/eval/refer --sequences ${proxy.refer.sequences} --seed ${proxy.refer.seed}
+    cmd: >-
+      python -m eval.data refer --out data/eval/refer --sequences ${proxy.refer.sequences}
+      --seed ${proxy.refer.seed} --workers ${workers}
     deps:
       - eval/data/refer.py
       - eval/data/tabletop.py
@@ -135,13 +137,14 @@ stages:
     outs:
       - data/eval/refer
 
-  evaluate:              # metrics.json: the headline numbers (`dvc metrics show`); details.json: folds, history
+  evaluate:              # metrics.json: {metric: {mean, ci95, n}}; details.json: seeds, folds, history; items.json: per-image counts
     matrix:
-      model: ${pretrain.models}
+      model: ${evaluate.models}
       task: ${evaluate.tasks}
     cmd: >-
       python -m eval ${item.task} --model runs/${item.model}/export --data data/eval/${item.task}
-      --out results/eval/${item.task}/${item.model} --profile ${evaluate.profile} --cache ${evaluate.cache}
+      --out results/eval/${item.task}/${item.model} --profile ${evaluate.profile} --seeds ${evaluate.seeds}
+      --workers ${workers} --cache ${evaluate.cache}
     deps:
       - runs/${item.model}/export
       - data/eval/${item.task}
@@ -150,39 +153,182 @@ stages:
       - eval/featurizer.py
       - eval/fit.py
       - eval/heads.py
+      - eval/routing.py
       - eval/images.py
+      - eval/stats.py
+      - eval/seeds.py
+      - eval/plugins.py
+      - eval/results.py
+      - eval/__main__.py
     params:
       - evaluate.profile
+      - evaluate.seeds
     outs:
       - results/eval/${item.task}/${item.model}/details.json:
+          cache: false
+      - results/eval/${item.task}/${item.model}/items.json:
           cache: false
     metrics:
       - results/eval/${item.task}/${item.model}/metrics.json:
           cache: false
 
-  evaluate-baseline:     # ground-truth features (upper bound) and a frozen random network (chance level)
+  evaluate-released:     # R-R3M as the authors release it: one mean-pooled vector per image
     matrix:
-      model: ${evaluate.baselines}
+      model: ${evaluate.released}
       task: ${evaluate.tasks}
     cmd: >-
-      python -m eval ${item.task} --model ${item.model} --data data/eval/${item.task}
-      --out results/eval/${item.task}/${item.model} --profile ${evaluate.profile} --cache ${evaluate.cache}
+      python -m eval ${item.task} --model runs/${item.model}/export --interface released
+      --data data/eval/${item.task} --out results/eval/${item.task}/${item.model}-released
+      --profile ${evaluate.profile} --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
     deps:
+      - runs/${item.model}/export
       - data/eval/${item.task}
       - eval/${item.task}
       - eval/features.py
       - eval/featurizer.py
       - eval/fit.py
       - eval/heads.py
+      - eval/routing.py
       - eval/images.py
-      - eval/oracle.py
+      - eval/stats.py
+      - eval/seeds.py
+      - eval/plugins.py
+      - eval/results.py
+      - eval/__main__.py
     params:
       - evaluate.profile
+      - evaluate.seeds
     outs:
-      - results/eval/${item.task}/${item.model}/details.json:
+      - results/eval/${item.task}/${item.model}-released/details.json:
+          cache: false
+      - results/eval/${item.task}/${item.model}-released/items.json:
           cache: false
     metrics:
-      - results/eval/${item.task}/${item.model}/metrics.json:
+      - results/eval/${item.task}/${item.model}-released/metrics.json:
+          cache: false
+
+  baseline-grasp:        # oracle (ground truth), random (frozen random net), prior (mean label map), chance
+    foreach: ${evaluate.baselines.grasp}
+    do:
+      cmd: >-
+        python -m eval grasp --model ${item} --data data/eval/grasp --out results/eval/grasp/${item}
+        --profile ${evaluate.profile} --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
+      deps:
+        - data/eval/grasp
+        - eval/grasp
+        - eval/baselines.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/fit.py
+        - eval/heads.py
+        - eval/routing.py
+        - eval/images.py
+        - eval/oracle.py
+        - eval/stats.py
+        - eval/seeds.py
+        - eval/plugins.py
+        - eval/results.py
+        - eval/__main__.py
+      params:
+        - evaluate.profile
+        - evaluate.seeds
+      outs:
+        - results/eval/grasp/${item}/details.json:
+            cache: false
+        - results/eval/grasp/${item}/items.json:
+            cache: false
+      metrics:
+        - results/eval/grasp/${item}/metrics.json:
+            cache: false
+
+  baseline-refer:        # oracle, random, mean-box, random-object, newest-object (sentence-blind pickers)
+    foreach: ${evaluate.baselines.refer}
+    do:
+      cmd: >-
+        python -m eval refer --model ${item} --data data/eval/refer --out results/eval/refer/${item}
+        --profile ${evaluate.profile} --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
+      deps:
+        - data/eval/refer
+        - eval/refer
+        - eval/baselines.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/fit.py
+        - eval/heads.py
+        - eval/images.py
+        - eval/oracle.py
+        - eval/stats.py
+        - eval/seeds.py
+        - eval/plugins.py
+        - eval/results.py
+        - eval/__main__.py
+      params:
+        - evaluate.profile
+        - evaluate.seeds
+      outs:
+        - results/eval/refer/${item}/details.json:
+            cache: false
+        - results/eval/refer/${item}/items.json:
+            cache: false
+      metrics:
+        - results/eval/refer/${item}/metrics.json:
+            cache: false
+
+  calibrate:             # a ladder of featurizers of known quality: what each task can detect at this size
+    foreach: ${evaluate.tasks}
+    do:
+      cmd: >-
+        python -m eval calibrate ${item} --data data/eval/${item} --out results/calibration/${item}
+        --profile ${evaluate.profile} --seeds ${calibrate.seeds} --noise ${calibrate.noise} --workers ${workers}
+        --reuse results/eval/${item} --cache ${evaluate.cache}
+      deps:
+        - data/eval/${item}
+        - results/eval/${item}/oracle/details.json      # reused (first seeds) when run alike: see eval/calibrate.py
+        - results/eval/${item}/oracle/items.json
+        - results/eval/${item}/random/details.json
+        - results/eval/${item}/random/items.json
+        - eval/${item}
+        - eval/calibrate.py
+        - eval/ladder.py
+        - eval/report.py
+        - eval/baselines.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/fit.py
+        - eval/heads.py
+        - eval/routing.py
+        - eval/oracle.py
+        - eval/stats.py
+        - eval/seeds.py
+        - eval/plugins.py
+        - eval/results.py
+        - eval/__main__.py
+      params:
+        - evaluate.profile
+        - calibrate
+      outs:
+        - results/calibration/${item}/details.json:
+            cache: false
+        - results/calibration/${item}/calibration.png:
+            cache: false
+      metrics:
+        - results/calibration/${item}/metrics.json:
+            cache: false
+
+  report:                # one table: every model and baseline, with intervals and the calibration
+    cmd: python -m eval report --results results/eval --calibration results/calibration --out results
+    deps:
+      - results/eval/grasp
+      - results/eval/refer
+      - results/calibration
+      - eval/report.py
+      - eval/stats.py
+    outs:
+      - results/report.md:
+          cache: false
+      - results/report.json:
+          cache: false
+      - results/report:
           cache: false
 
   intent:                # zero-shot intent scoring (issue 6) on held-out rendered expert episodes
@@ -193,6 +339,7 @@ stages:
       - runs/v-gen/export
       - runs/r-r3m-vit/export
       - eval/intent
+      - eval/results.py
       - eval/control/demos.py
       - eval/imitate/tasks.py
       - eval/imitate/instructions
@@ -217,6 +364,7 @@ stages:
     deps:
       - runs/${item.model}/export
       - eval/control
+      - eval/results.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -240,6 +388,7 @@ stages:
       ${episodic.control_args} --cache ${evaluate.cache} --out results/eval/control/${item.model}
     deps:
       - eval/control
+      - eval/results.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -265,6 +414,7 @@ stages:
       - runs/${item.model}/export
       - eval/imitate
       - eval/control
+      - eval/results.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -289,6 +439,7 @@ stages:
     deps:
       - eval/imitate
       - eval/control
+      - eval/results.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py

@@ -41,18 +41,27 @@ pretrain:                   # one DVC stage per model: python -m train fit --con
 
 proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref layouts (eval/data/)
   grasp:
-    n_train: 48
-    n_test: 16
+    n_train: 600
+    n_test: 400
     seed: 0
   refer:
-    sequences: 12
+    sequences: 48             # 21 images each, 4 expressions an image: 24 train, 6 val, 18 test sequences
     seed: 0
 
 evaluate:                   # python -m eval <task>: point proxy.* at nothing and `--data` at the real sets
+  models: [v-cond, v-gen, r-mvp, r-r3m-vit]   # any of pretrain.models (all eight: ~13 min more, see README)
   tasks: [grasp, refer]
   profile: sample           # sample: the proxies on this CPU; paper: the reference protocol
-  baselines: [oracle, random]
+  seeds: 5                  # head seeds per evaluation (each metric: mean, 95 % interval, n)
+  baselines:
+    grasp: [oracle, random, prior, chance]
+    refer: [oracle, random, mean-box, random-object, newest-object]
+  released: [r-r3m-vit]     # R-R3M models also evaluated through the authors' one-vector interface
   cache: results/eval-cache # frozen features, keyed by weights, data content and preprocessing
+
+calibrate:                  # python -m eval calibrate: oracle + noise, pixel statistics, random, constant
+  seeds: 3                  # its oracle and random rungs are the first seeds of the baseline runs (both must be listed)
+  noise: 0.5 1 2 4          # noise levels, in standard deviations of each oracle dimension
 
 intent:                     # models with a vision-language score, side by side in one run and plot
   models: runs/v-gen/export,runs/r-r3m-vit/export,oracle,random

@@ -16,7 +16,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
@@ -55,6 +55,19 @@ class FeatureTable:
         txt = None if self.text is None else Encoded(self.text[ids].float(), self.text_mask[ids])
         return vis, txt
 
+    def standardized(self, rows: torch.Tensor) -> "FeatureTable":
+        """This table with every visual token dimension z-scored by the mean and standard deviation of
+        the real tokens of item `rows` (the training items), so heads meet every backbone at one scale;
+        constant dimensions become 0. Fixed statistics, not trained: the head stays a probe."""
+        rows = torch.unique(rows)
+        std, mean = torch.std_mean(self.tokens[rows][self.mask[rows]].float(), dim=0)
+        std = torch.where(std > 1e-6, std, torch.ones_like(std))
+        tokens = torch.empty_like(self.tokens)
+        for i in range(0, len(tokens), 1024):
+            part = (self.tokens[i:i + 1024].float() - mean) / std
+            tokens[i:i + 1024] = part.masked_fill(~self.mask[i:i + 1024, :, None], 0).to(tokens.dtype)
+        return replace(self, tokens=tokens)
+
     @property
     def dim(self) -> int:
         return self.tokens.shape[-1]
@@ -64,19 +77,34 @@ class FeatureTable:
         return None if self.text is None else self.text.shape[-1]
 
 
+_STANDARDIZED: dict = {}
+
+
+def standardized(table: FeatureTable, rows: torch.Tensor) -> FeatureTable:
+    """`table.standardized(rows)`, computed once per (table, rows) in a process: every head seed of
+    a run shares its training split."""
+    key = (id(table.tokens), hashlib.sha256(torch.unique(rows).numpy().tobytes()).hexdigest())
+    if key not in _STANDARDIZED:
+        _STANDARDIZED.clear()
+        _STANDARDIZED[key] = table.standardized(rows)
+    return _STANDARDIZED[key]
+
+
 def cache_key(parts: dict) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:32]
 
 
 def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | None]], n_items: int,
-            batch_size: int = 32) -> tuple[torch.Tensor, torch.Tensor, int, tuple[int, int] | None]:
-    """Run the frozen backbone over items 0..n_items-1; `load_item(i)` -> (uint8 [3, 224, 224], text)."""
+            batch_size: int = 32, precision: str = "fp32") -> tuple[torch.Tensor, torch.Tensor, int, tuple[int, int] | None]:
+    """Run the frozen backbone over items 0..n_items-1; `load_item(i)` -> (uint8 [3, 224, 224], text).
+    `precision="bf16"` runs it under CPU bf16 autocast (ResNet-50 at 224 px: ~4x faster with AMX)."""
     tokens, masks, n_cls, grid = [], [], 0, None
     for start in range(0, n_items, batch_size):
         loaded = [load_item(i) for i in range(start, min(start + batch_size, n_items))]
         x = featurizer.preprocess(torch.stack([img for img, _ in loaded]))
         texts = [t for _, t in loaded]
-        enc = featurizer(x, texts if featurizer.accepts_language and texts[0] is not None else None)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            enc = featurizer(x, texts if featurizer.accepts_language and texts[0] is not None else None)
         tokens.append(enc.tokens.to(torch.float16))
         masks.append(enc.mask.bool())
         n_cls, grid = enc.n_cls, enc.grid
@@ -86,7 +114,7 @@ def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | Non
 def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tuple[torch.Tensor, str | None]],
              index: Sequence[int], texts: Sequence[str] | None, data_digest: str, preprocessing: str,
              pathway: LanguagePathway | None = None, cache: str | os.PathLike | None = None,
-             batch_size: int = 32) -> tuple[FeatureTable, Path, bool]:
+             batch_size: int = 32, precision: str = "fp32") -> tuple[FeatureTable, Path, bool]:
     """The cached (or freshly computed) FeatureTable, its file, and whether it came from the cache.
     `texts` (one per example) go through `pathway` when the backbone takes no language."""
     use_pathway = texts is not None and not featurizer.accepts_language
@@ -94,7 +122,8 @@ def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tu
         raise ValueError(f"{featurizer.name} takes no language and no language pathway was given")
     key = cache_key({"task": task, "featurizer": featurizer.identity, "data": data_digest,
                      "preprocessing": preprocessing, "items": items,
-                     "pathway": pathway.identity if use_pathway else None})
+                     "pathway": pathway.identity if use_pathway else None,
+                     **({"precision": precision} if precision != "fp32" else {})})
     path = cache_root(cache) / task / f"{key}.safetensors"
     if path.is_file():
         t = load_file(str(path))
@@ -102,7 +131,7 @@ def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tu
         return FeatureTable(t["tokens"], t["mask"].bool(), t["index"], t.get("text"),
                             t["text_mask"].bool() if "text_mask" in t else None, meta["n_cls"],
                             tuple(meta["grid"]) if meta["grid"] else None), path, True
-    tok, mask, n_cls, grid = compute(featurizer, load_item, items, batch_size)
+    tok, mask, n_cls, grid = compute(featurizer, load_item, items, batch_size, precision)
     table = FeatureTable(tok, mask, torch.as_tensor(list(index), dtype=torch.long), n_cls=n_cls, grid=grid)
     if use_pathway:
         chunks = [pathway(texts[i:i + 256]) for i in range(0, len(texts), 256)]

@@ -20,13 +20,19 @@ paper did for its vision-only baselines), so language tasks are fair to them.
 Any `nn.Module` plugs in through `ModuleFeaturizer`:
 
     f = ModuleFeaturizer(my_net, embed_dim=512, name="my-net", preprocess=my_transform)
-    # my_net(images [B, 3, 224, 224]) -> [B, N, 512] tokens (or [B, 512], taken as one token)
+    # my_net(images [B, 3, 224, 224]) -> [B, N, 512] tokens (or [B, 512], taken as one token);
+    # N = side^2 tokens are read as a row-major side x side patch grid
+
+From the command line, `--model package.module:factory` imports `factory` and evaluates what it
+returns (`eval/plugins.py`).
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -56,17 +62,26 @@ def _per_frame(preprocess: Callable, images: torch.Tensor) -> torch.Tensor:
 
 
 class ModelFeaturizer:
-    """A network from `models/` (as `models.load` returns it) behind the featurizer contract."""
+    """A network from `models/` (as `models.load` returns it) behind the featurizer contract.
 
-    def __init__(self, model: nn.Module, preprocess: Callable, name: str, identity: str | None = None):
+    `interface="released"` (R-R3M only) gives what the authors' R3M models return: one mean-pooled
+    vector per image (`R3M.embed`), instead of the patch tokens (ViT) or final-map cells (ResNet-50)."""
+
+    def __init__(self, model: nn.Module, preprocess: Callable, name: str, identity: str | None = None,
+                 interface: str = "tokens"):
         self.model, self._preprocess, self.name = model.eval(), preprocess, name
         cfg = model.cfg
+        if interface not in ("tokens", "released"):
+            raise ValueError(f"unknown interface {interface!r}; choose tokens or released")
+        if interface == "released" and not cfg.arch.startswith("r3m"):
+            raise ValueError(f"--interface released is R-R3M's one-vector output; {name} is {cfg.arch}")
+        self.interface = interface
         self.embed_dim = model.embed_dim
         self.n_heads = map_heads(self.embed_dim, 2 * (model.n_heads or 8))
         self.n_frames = cfg.frames if cfg.arch == "voltron" else 1
         # R3M's language only shapes its reward head; its encoder is vision-only
         self.accepts_language = cfg.arch in ("voltron", "m3ae") and model.has_language
-        self.identity = identity or f"{name}:{_tensor_digest(model)}"
+        self.identity = (identity or f"{name}:{_tensor_digest(model)}") + ("|released" if interface == "released" else "")
 
     def preprocess(self, images: torch.Tensor) -> torch.Tensor:
         return _per_frame(self._preprocess, images)
@@ -79,6 +94,9 @@ class ModelFeaturizer:
             x = torch.stack([x, x], dim=1)
         if self.accepts_language:
             return self.model.encode(x, list(language) if language is not None else None, mode="multimodal")
+        if self.interface == "released":
+            v = self.model.embed(x[:, 0] if x.dim() == 5 else x)[:, None]
+            return Encoded(v, torch.ones(v.shape[:2], dtype=torch.bool, device=v.device))
         return self.model.encode(x, mode="visual")
 
 
@@ -99,10 +117,15 @@ class ModuleFeaturizer:
     def __call__(self, x: torch.Tensor, language: Sequence[str] | None = None) -> Encoded:
         x = x[:, -1] if x.dim() == 5 else x       # one frame: the current one of a pair
         out = self.module(x, list(language)) if self.accepts_language else self.module(x)
+        if not isinstance(out, torch.Tensor):
+            raise ValueError(f"{self.name} returned {type(out).__name__}, expected a tensor [B, N, {self.embed_dim}]")
         out = out[:, None] if out.dim() == 2 else out
-        if out.dim() != 3 or out.shape[-1] != self.embed_dim:
-            raise ValueError(f"{self.name} returned {tuple(out.shape)}, expected [B, N, {self.embed_dim}]")
-        return Encoded(out, torch.ones(out.shape[:2], dtype=torch.bool, device=out.device))
+        if out.dim() != 3 or out.shape[0] != len(x) or out.shape[-1] != self.embed_dim:
+            raise ValueError(f"{self.name} returned {tuple(out.shape)} for {len(x)} images, expected "
+                             f"[{len(x)}, N, {self.embed_dim}] (or [{len(x)}, {self.embed_dim}])")
+        side = math.isqrt(out.shape[1])            # N = side^2 tokens are taken as a row-major patch grid
+        grid = (side, side) if out.shape[1] > 1 and side * side == out.shape[1] else None
+        return Encoded(out.float(), torch.ones(out.shape[:2], dtype=torch.bool, device=out.device), grid=grid)
 
 
 class LanguagePathway:
@@ -137,14 +160,33 @@ def random_featurizer(seed: int = 0, arch: str = "v-cond") -> ModelFeaturizer:
     return ModelFeaturizer(net, models.make_preprocess(cfg), f"random-{arch}")
 
 
-def load_featurizer(name_or_path: str | Path, seed: int = 0) -> ModelFeaturizer:
+def input_preprocess(cfg: models.ModelConfig, resolution: int | None, name: str) -> Callable:
+    """The model's own preprocessing, at `resolution` instead of its training resolution if given.
+    Convolutional backbones take any size; a ViT's position table fixes its input to cfg.resolution."""
+    if resolution is None or resolution == cfg.resolution:
+        return models.make_preprocess(cfg)
+    if cfg.arch != "r3m-rn50":
+        raise ValueError(f"{name} ({cfg.arch}) was trained at {cfg.resolution} px and its position table fixes "
+                         f"that size; it cannot be fed {resolution} px")
+    return models.make_preprocess(replace(cfg, resolution=resolution))
+
+
+def load_featurizer(name_or_path: str | Path, seed: int = 0, resolution: int | None = None,
+                    interface: str = "tokens") -> ModelFeaturizer:
     """`random` (see `random_featurizer`), or anything `models.load` takes: a model name in the cache,
-    a checkpoint folder, or the authors' `.pt`. The identity is the checkpoint's recorded sha256."""
+    a checkpoint folder, or the authors' `.pt`. The identity is the checkpoint's recorded sha256 and
+    the input resolution. `resolution` (None: the model's own) is the side the backbone is fed."""
     if str(name_or_path) == "random":
         return random_featurizer(seed)
-    model, preprocess = models.load(name_or_path)
+    model, _ = models.load(name_or_path)
     path = Path(name_or_path)
     meta = path / "config.json"
     digest = json.loads(meta.read_text()).get("weights_sha256") if meta.is_file() else None
     name = path.parent.name if path.name == "export" else path.name
-    return ModelFeaturizer(model, preprocess, name, identity=f"{name}:{digest}" if digest else None)
+    preprocess = input_preprocess(model.cfg, resolution, name)
+    res = resolution or model.cfg.resolution
+    identity = f"{name}:{digest}" if digest else f"{name}:{_tensor_digest(model)}"
+    f = ModelFeaturizer(model, preprocess, name + ("-released" if interface == "released" else ""),
+                        identity=identity + (f"|{res}px" if res != model.cfg.resolution else ""), interface=interface)
+    f.resolution = res
+    return f

@@ -8,6 +8,7 @@ shuffling; the head's initialisation is seeded from the same seed before it is b
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,7 +28,12 @@ class FitConfig:
     weight_decay: float = 0.01      # torch's AdamW default, as the reference
     seed: int = 7
     extractor: str = "map"
-    max_width: int | None = None    # cap on the MAP's width (None: the backbone's, as the reference)
+    schedule: str = "constant"      # constant (the reference) | cosine (decay to 0 over all steps)
+    seeds: int = 5                  # head seeds (seed, seed + 1000, ...); 1 = the reference's single run
+    width: int | None = None        # tokens projected to this width before pooling (None: the backbone's)
+    map_heads: int | None = None    # MAP heads (None: 2 x the backbone's, as the reference)
+    standardize: bool = False       # z-score token dimensions by training-item statistics
+    precision: str = "fp32"         # fp32 | bf16 (CPU autocast of the frozen backbone and the head)
 
 
 @dataclass
@@ -35,6 +41,19 @@ class FitResult:
     state: dict                     # the adapter's weights at the selected epoch
     epoch: int                      # 1-based selected epoch
     history: list[dict]             # validation metrics per epoch (with "epoch" and "train_loss")
+
+
+COLLAPSED = 0.01    # prediction spread below this: the head answers (nearly) the same for every input
+
+
+def prediction_spread(pred: torch.Tensor, target: torch.Tensor) -> float:
+    """How much predictions vary across test items relative to the targets: the mean over output
+    dimensions of std over items (dim 0) of `pred`, divided by the same of `target`. A head that
+    collapsed to one answer scores ~0, whatever its backbone."""
+    p, t = pred.float().flatten(1), target.float().flatten(1)
+    if len(p) < 2:
+        return float("nan")
+    return float(p.std(0).mean() / t.std(0).mean().clamp(min=1e-12))
 
 
 @torch.no_grad()
@@ -52,6 +71,9 @@ def fit(adapter: nn.Module, table: FeatureTable, train_ids: torch.Tensor, target
     gen = torch.Generator().manual_seed(cfg.seed)
     opt = torch.optim.AdamW([p for p in adapter.parameters() if p.requires_grad], lr=cfg.lr,
                             weight_decay=cfg.weight_decay)
+    steps = cfg.epochs * -(-len(train_ids) // cfg.batch_size)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, (lambda i: 0.5 * (1 + math.cos(math.pi * i / steps))) if cfg.schedule == "cosine" else (lambda i: 1.0))
     best, best_epoch, best_state, history = None, 0, None, []
     for epoch in range(1, cfg.epochs + 1):
         adapter.train()
@@ -63,6 +85,7 @@ def fit(adapter: nn.Module, table: FeatureTable, train_ids: torch.Tensor, target
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            sched.step()
             total, seen = total + loss.item() * len(ids), seen + len(ids)
         metrics = validate(adapter)
         history.append({"epoch": epoch, "train_loss": total / max(seen, 1), **metrics})

@@ -34,10 +34,22 @@ class MAPExtractor(nn.Module):
         self.attn_norm, self.mlp_norm = RMSNorm(dim), RMSNorm(dim)
         hidden = int(mlp_ratio * dim)
         self.mlp = nn.Sequential(SwishGLU(dim, hidden), nn.Linear(hidden, dim))
+        self.register_buffer("key_positions", None)
+
+    def add_positions(self, x: torch.Tensor, enc: Encoded) -> torch.Tensor:
+        """x + the fixed `key_positions` [gh * gw, dim] on the patch-grid tokens (none by default:
+        the reference relies on the backbone's own position embeddings)."""
+        if enc.grid is None or enc.grid[0] * enc.grid[1] != len(self.key_positions):
+            raise ValueError(f"key positions for {len(self.key_positions)} patches, but the tokens carry "
+                             f"the grid {enc.grid}")
+        start, n = enc.n_cls, len(self.key_positions)
+        return torch.cat([x[:, :start], x[:, start:start + n] + self.key_positions, x[:, start + n:]], 1)
 
     def forward(self, enc: Encoded) -> torch.Tensor:
         """-> [B, n_latents, dim]."""
         x = self.projection(enc.tokens)
+        if self.key_positions is not None:
+            x = self.add_positions(x, enc)
         B, N, D = x.shape
         h = self.heads
         z = self.latents.expand(B, -1, -1)

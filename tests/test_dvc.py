@@ -1,5 +1,6 @@
 """The DVC pipeline end to end on a tiny configuration: every stage runs, a second `dvc repro` is a
 no-op, and pointing `data.root` at another Sth-Sth folder is all it takes to switch datasets."""
+import json
 import os
 import shutil
 import subprocess
@@ -54,7 +55,9 @@ def test_repro_twice_and_switch_dataset(project):
                pretrain__models=["v-gen", "r-r3m-vit"],                    # the two the intent stage scores
                episodic__models=["v-gen"],                                 # (first, current) frame pairs
                proxy__grasp__n_train=7, proxy__grasp__n_test=2, proxy__refer__sequences=3,
-               evaluate__baselines=["oracle"], episodic__baselines=["oracle"],
+               evaluate__models=["v-gen", "r-r3m-vit"], evaluate__released=["r-r3m-vit"], evaluate__seeds=2,
+               evaluate__baselines__grasp=["oracle", "random", "prior"], evaluate__baselines__refer=["oracle", "random", "mean-box"],
+               calibrate__seeds=1, calibrate__noise="1",   # oracle and random reused from the baseline runs episodic__baselines=["oracle"],
                episodic__control_args="--tasks button-press-topdown --demos-per-task 2 --steps 20 "
                                       "--eval-every 20 --episodes 1 --resolution 64",
                episodic__imitate_args="--tasks button-press-topdown --demos-per-task 2 --episodes 1 "
@@ -66,8 +69,9 @@ def test_repro_twice_and_switch_dataset(project):
     dvc = (sys.executable, "-m", "dvc")
     out = sh(work, *dvc, "repro").stdout
     for stage in ("sample", "ingest", "decode", "index", "tokenize", "embed", "pretrain@v-gen", "proxy-grasp",
-                  "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-baseline@oracle-grasp",
-                  "evaluate-baseline@oracle-refer", "intent", "control@v-gen", "control-baseline@oracle",
+                  "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
+                  "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@mean-box", "calibrate@grasp",
+                  "calibrate@refer", "report", "intent", "control@v-gen", "control-baseline@oracle",
                   "imitate@v-gen", "imitate-baseline@oracle"):
         assert f"Running stage '{stage}'" in out
     assert (work / "manifests" / "index" / "epoch-001.parquet").is_file()
@@ -75,7 +79,11 @@ def test_repro_twice_and_switch_dataset(project):
     assert (work / "runs" / "v-gen" / "export" / "model.safetensors").is_file()
     shown = sh(work, *dvc, "metrics", "show").stdout
     assert "runs/v-gen/metrics.json" in shown and "results/eval/grasp/v-gen/metrics.json" in shown
-    assert "test_total_acc25" in shown and "test_p99" in shown and "v-gen/spearman" in shown
+    assert "acc25.mean" in shown and "top1_pct.mean" in shown and "v-gen/spearman" in shown
+    report = json.loads((work / "results" / "report.json").read_text())
+    assert set(report["grasp"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "prior"}
+    assert set(report["refer"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "mean-box"}
+    assert all(m["n"] == 2 for rows in report.values() for row in rows.values() for m in row.values())
     assert "results/eval/control/v-gen/metrics.json" in shown and "mean_max_success" in shown
     assert "results/eval/imitate/oracle/metrics.json" in shown and "distractor_credit" in shown
     assert (work / "results" / "eval" / "intent" / "plots" / "curves.png").stat().st_size > 0
@@ -88,7 +96,7 @@ def test_repro_twice_and_switch_dataset(project):
     out = sh(work, *dvc, "repro").stdout
     assert "Running stage 'ingest'" in out and "Running stage 'sample'" not in out
     assert "Running stage 'pretrain@v-gen'" in out and "Running stage 'evaluate@v-gen-grasp'" in out
-    assert "Running stage 'evaluate-baseline@oracle-grasp'" not in out
+    assert "Running stage 'baseline-grasp@oracle'" not in out
     listed = sh(work, sys.executable, "-m", "pipeline", "sql", "--manifests", "manifests", "--format", "csv",
                 "SELECT count(*) AS n FROM clips").stdout
     assert listed.split() == ["n", "5"]

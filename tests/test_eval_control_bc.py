@@ -118,11 +118,14 @@ def test_cli_writes_metrics_and_details(demos, tmp_path, capsys):
             "--cache", str(tmp_path / "cache"), "--out", str(out)]
     assert main(argv) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert {"mean_max_success", "mean_final_success", f"max_success/{TASK}", "seconds"} <= set(metrics)
+    assert {"mean_max_success", "mean_final_success", f"max_success/{TASK}"} <= set(metrics)
+    assert "seconds" not in metrics and "seconds" not in (out / "details.json").read_text()   # run info only
     details = json.loads((out / "details.json").read_text())
     (r,) = details["runs"]
     assert details["config"]["steps"] == 20 and details["profile"] == "sample"
-    assert [e["step"] for e in r["curve"]] == [10, 20] and all("seconds" in e for e in r["curve"])
+    assert [e["step"] for e in r["curve"]] == [10, 20]
+    timings = json.loads((out / "timings.json").read_text())
+    assert timings["metrics"]["seconds"] > 0 and all(e["seconds"] > 0 for e in timings["details"]["runs"][0]["curve"])
     assert main(argv[:-2] + ["--resolution", "32", "--out", str(out)]) == 2         # demos are 64 px
     assert "pass --resolution 64" in capsys.readouterr().err
 

@@ -92,7 +92,7 @@ def test_depth_is_metric_and_positives_lie_on_objects(proxy):
 
 def test_generation_is_byte_identical(proxy, tmp_path):
     out, summary = proxy
-    assert grasp.generate(tmp_path, n_train=N_TRAIN, n_test=N_TEST, seed=SEED) == summary
+    assert grasp.generate(tmp_path, n_train=N_TRAIN, n_test=N_TEST, seed=SEED, workers=2) == summary  # any worker count
     assert tree_bytes(tmp_path) == tree_bytes(out)
 
 

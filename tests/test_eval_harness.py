@@ -56,27 +56,31 @@ def test_featurizer_contract(name):
 def test_every_adapter_trains_both_heads_end_to_end(name, datasets, tmp_path):
     arc_root, ocid_root = datasets
     f = tiny(name)          # heads capped at 256 wide: ResNet-50's 2048-d tokens would make them 70 M parameters
-    g = run_grasp(f, arc_root, GraspConfig(epochs=2, batch_size=4, folds=2, n_val=2, max_width=256), cache=tmp_path,
+    g = run_grasp(f, arc_root, GraspConfig(epochs=2, batch_size=4, folds=2, n_val=2, width=256, seeds=1), cache=tmp_path,
                   log=lambda m: None)
-    assert set(g["test"]) == {"top1", "p99", "p95", "p90"} and all(0 <= v <= 1 for v in g["test"].values())
-    assert len(g["folds"]) == 2 and g["selected_fold"] in (0, 1) and g["n_val"] == 2
-    r = run_refer(f, ocid_root, ReferConfig(epochs=2, batch_size=4, max_width=256), cache=tmp_path, log=lambda m: None)
-    assert 0 <= r["test"]["total_acc25"] <= 1 and set(r["test_counts"]) == {"free", "touching", "stacked"}
+    (seed,) = g["seeds"]
+    assert set(seed["test"]) == {"top1", "p99", "p95", "p90"} and all(0 <= v <= 1 for v in seed["test"].values())
+    assert len(seed["folds"]) == 2 and seed["selected_fold"] in (0, 1) and seed["n_val"] == 2
+    assert g["metrics"]["top1_pct"]["mean"] == round(seed["test"]["p99"], 4) and g["metrics"]["top1_pct"]["n"] == 1
+    r = run_refer(f, ocid_root, ReferConfig(epochs=2, batch_size=4, width=256, seeds=1), cache=tmp_path,
+                  log=lambda m: None)
+    assert 0 <= r["metrics"]["acc25"]["mean"] <= 1 and set(r["test_counts"]) == {"free", "touching", "stacked"}
     assert (r["language_pathway"] is None) == (name in TAKES_LANGUAGE)
 
 
 def test_feature_cache_is_keyed_by_weights_and_data(datasets, tmp_path):
     arc_root, _ = datasets
     f, quiet = tiny("v-cond"), (lambda m: None)
-    cfg = GraspConfig(epochs=1, batch_size=4, folds=2, n_val=2)
+    cfg = GraspConfig(epochs=1, batch_size=4, folds=2, n_val=2, seeds=2)
     a = run_grasp(f, arc_root, cfg, cache=tmp_path, log=quiet)
     b = run_grasp(f, arc_root, cfg, cache=tmp_path, log=quiet)
-    assert not a["feature_cache_hit"] and b["feature_cache_hit"] and a["feature_cache"] == b["feature_cache"]
-    assert a["test"] == b["test"]                                      # cached features, same numbers
+    fa, fb = a["features"], b["features"]
+    assert not fa["feature_cache_hit"] and fb["feature_cache_hit"] and fa["feature_cache"] == fb["feature_cache"]
+    assert a["metrics"] == b["metrics"] and a["items"] == b["items"]     # cached features, same numbers
     with torch.no_grad():
         next(f.model.parameters()).add_(0.1)
     c = run_grasp(ModelFeaturizer(f.model, f._preprocess, "v-cond"), arc_root, cfg, cache=tmp_path, log=quiet)
-    assert not c["feature_cache_hit"] and c["feature_cache"] != a["feature_cache"]
+    assert not c["features"]["feature_cache_hit"] and c["features"]["feature_cache"] != fa["feature_cache"]
 
 
 def test_an_outside_module_plugs_in(datasets, tmp_path):
@@ -91,8 +95,9 @@ def test_an_outside_module_plugs_in(datasets, tmp_path):
 
     arc_root, ocid_root = datasets
     f = ModuleFeaturizer(Net(), embed_dim=48, name="my-net")
-    g = run_grasp(f, arc_root, GraspConfig(epochs=1, batch_size=4, folds=2, n_val=2), cache=tmp_path, log=lambda m: None)
-    r = run_refer(f, ocid_root, ReferConfig(epochs=1, batch_size=4), cache=tmp_path, log=lambda m: None)
+    g = run_grasp(f, arc_root, GraspConfig(epochs=1, batch_size=4, folds=2, n_val=2, seeds=1), cache=tmp_path,
+                  log=lambda m: None)
+    r = run_refer(f, ocid_root, ReferConfig(epochs=1, batch_size=4, seeds=1), cache=tmp_path, log=lambda m: None)
     assert g["model"] == r["model"] == "my-net" and r["language_pathway"].startswith("text:minilm")
 
 
@@ -118,12 +123,15 @@ def test_cli_writes_metrics_and_loads_checkpoints(datasets, tmp_path):
     assert eval_main(["grasp", "--model", str(folder), "--data", str(arc_root), "--out", str(tmp_path / "g"),
                       "--folds", "2", "--n-val", "2", *common]) == 0
     m = json.loads((tmp_path / "g" / "metrics.json").read_text())
-    assert {"test_p99", "test_top1", "chance_precision", "seconds"} <= set(m)
+    assert set(m) == {"top1_pct", "top5_pct", "top10_pct", "top1"} and m["top1"]["n"] == 5
     d = json.loads((tmp_path / "g" / "details.json").read_text())
     assert d["config"]["folds"] == 2 and d["config"]["seed"] == 7 and d["data"]["sha256"]
+    assert [s["seed"] for s in d["seeds"]] == [7, 1007, 2007, 3007, 4007]
+    assert "seconds" not in d and json.loads((tmp_path / "g" / "timings.json").read_text())["details"]["seconds"]
     assert eval_main(["refer", "--model", "random", "--data", str(ocid_root), "--out", str(tmp_path / "r"),
                       *common]) == 0
-    assert "test_total_acc25" in json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert set(json.loads((tmp_path / "r" / "metrics.json").read_text())) == {
+        "acc25", "acc25_free", "acc25_touching", "acc25_stacked"}
     assert eval_main(["refer", "--model", "random", "--data", str(arc_root), "--out", str(tmp_path / "x"),
                       *common]) == 2                              # not an OCID-Ref folder: a clear error
     assert eval_main(["grasp", "--model", "oracle", "--data", str(ocid_root), "--out", str(tmp_path / "y"),

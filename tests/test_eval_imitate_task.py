@@ -81,7 +81,7 @@ def oracle_out(tmp_path_factory):
 
 def test_cli_writes_flat_metrics_and_details(oracle_out):
     metrics = json.loads((oracle_out / "metrics.json").read_text())
-    for key in ("credit", "success", "distractor_credit", "distractor_success", "seconds",
+    for key in ("credit", "success", "distractor_credit", "distractor_success",
                 "coffee-button_credit", "distractor_button-press-topdown_success"):
         assert isinstance(metrics[key], (int, float)), key
     details = json.loads((oracle_out / "details.json").read_text())

@@ -119,7 +119,8 @@ def test_cli_writes_metrics_details_and_plots(episodes, cache, tmp_path):
     assert main(argv) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["oracle/spearman"] == 1.0 and metrics["oracle/win_rate"] == 1.0 and metrics["episodes"] == 2
-    assert {"random/spearman", "random-v-gen/win_rate", "seconds"} <= set(metrics)
+    assert {"random/spearman", "random-v-gen/win_rate"} <= set(metrics) and "seconds" not in metrics
+    assert json.loads((out / "timings.json").read_text())["metrics"]["seconds"] > 0
     details = json.loads((out / "details.json").read_text())
     row = details["models"]["random-v-gen"]["episodes"][0]
     assert len(row["curves"]) == 2 and len(row["curves"][0]) == len(episodes[0].frames)

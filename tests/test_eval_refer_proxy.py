@@ -178,7 +178,7 @@ def test_same_arguments_give_identical_bytes_and_a_complete_run_is_kept(dataset,
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
     assert max(before.values()) == before[out / R.MARKER]  # the marker is written last
     assert not [p for p in before if ".tmp-" in p.name]
-    assert R.generate(tmp_path / "again", sequences=SEQUENCES, seed=SEED) == summary
+    assert R.generate(tmp_path / "again", sequences=SEQUENCES, seed=SEED, workers=2) == summary   # any worker count
     assert tree_bytes(tmp_path / "again") == tree_bytes(out)
 
 
@@ -194,6 +194,7 @@ def test_splits_are_disjoint_by_sequence_and_val_test_hold_every_clutter_level(d
         assert summary["splits"][split]["sequences"] == sorted(sequences[split])
 
 
-def test_default_sequences_split_8_2_2():
-    split_of = R._split_sequences(12, seed=0)
-    assert Counter(split_of.values()) == {"train": 8, "val": 2, "test": 2}
+def test_sequences_split_50_12_38():
+    assert Counter(R._split_sequences(12, seed=0).values()) == {"train": 6, "val": 2, "test": 4}   # round half even
+    assert Counter(R._split_sequences(48, seed=0).values()) == {"train": 24, "val": 6, "test": 18}
+    assert Counter(R._split_sequences(3, seed=0).values()) == {"train": 1, "val": 1, "test": 1}

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import lightning as L
+from lightning.pytorch.loggers import CSVLogger
 import torch
 
 import models
@@ -56,7 +57,10 @@ class PretrainModule(L.LightningModule):
         self.log("train/lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False)
         if self._t0 is not None:
             dt = time.perf_counter() - self._t0
-            self.log("train/examples_per_s", n * self.trainer.world_size / max(dt, 1e-9), on_step=True)
+            rate = {"train/examples_per_s": n * self.trainer.world_size / max(dt, 1e-9)}
+            for logger in self.loggers:       # not the CSV: `dvc plots` hashes it, and timings vary run to run
+                if not isinstance(logger, CSVLogger):
+                    logger.log_metrics(rate, step=self.global_step)
         self._t0 = time.perf_counter()
         return out["loss"]
 

@@ -15,7 +15,7 @@ import torch.nn as nn
 
 from models import Encoded
 
-from ..heads import Pooler
+from ..heads import Pooler, capped_width
 
 LAST_LAYER_SCALE = 0.01
 
@@ -26,7 +26,7 @@ class BCPolicy(nn.Module):
     def __init__(self, feature_dim: int, n_heads: int, proprio_dim: int, action_dim: int,
                  hidden: Sequence[int] = (256, 256), max_width: int | None = None, extractor: str = "map"):
         super().__init__()
-        self.pooler = Pooler(extractor, feature_dim, 1, n_heads, max_width=max_width)
+        self.pooler = Pooler(extractor, feature_dim, 1, n_heads, width=capped_width(extractor, feature_dim, max_width))
         width = self.pooler.out_dim + proprio_dim
         self.norm = nn.BatchNorm1d(width)
         layers = []

@@ -1,5 +1,5 @@
-"""python -m eval.data grasp --out DIR [--n-train 48 --n-test 16] [--seed 0]
-python -m eval.data refer --out DIR [--sequences 12] [--seed 0]
+"""python -m eval.data grasp --out DIR [--n-train 48 --n-test 16] [--seed 0] [--workers 1]
+python -m eval.data refer --out DIR [--sequences 12] [--seed 0] [--workers 1]
 
 Writes an ARC-layout (grasp) or OCID-Ref-layout (refer) proxy dataset; prints its summary as JSON.
 """
@@ -22,13 +22,14 @@ def main(argv: list[str] | None = None) -> int:
     for p in (g, r):
         p.add_argument("--out", type=Path, required=True)
         p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--workers", type=int, default=1, help="rendering processes (same bytes for any count)")
     a = ap.parse_args(argv)
     if a.kind == "grasp":
         from .grasp import generate
-        summary = generate(a.out, n_train=a.n_train, n_test=a.n_test, seed=a.seed)
+        summary = generate(a.out, n_train=a.n_train, n_test=a.n_test, seed=a.seed, workers=a.workers)
     else:
         from .refer import generate
-        summary = generate(a.out, sequences=a.sequences, seed=a.seed)
+        summary = generate(a.out, sequences=a.sequences, seed=a.seed, workers=a.workers)
     print(json.dumps(summary, sort_keys=True, default=str))
     return 0
 

@@ -10,8 +10,8 @@ annotated data:
     proxy.json                              parameters and summary, written last: marks a complete run
 
 Scene, one per image: a tote (floor + 4 walls) on a table, 5-15 random primitives (box, cylinder,
-sphere, capsule, ellipsoid; random sizes, colours, some checker/gradient textures) dropped from above
-at random orientations and settled by 3 s of physics. The camera looks at the tote from 20-35 degrees
+sphere, capsule, ellipsoid; random sizes, colours, some checker/gradient textures) dropped at random
+orientations from 3-6 columns at random places over the tote and settled by 3 s of physics. The camera looks at the tote from 20-35 degrees
 off vertical with jittered azimuth, distance, target and roll; fovy is fixed (`CAMERA_FOVY_DEG`). The
 background images are the same camera with the objects moved out of view.
 
@@ -55,8 +55,9 @@ import mujoco  # noqa: E402
 
 from eval.data.files import MARKER, finished_summary, png  # noqa: E402
 from pipeline.io import TMP_MARK, write_bytes  # noqa: E402
+from pipeline.parts import parallel_map  # noqa: E402
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 SUBDIRS = {
     "color-input": ".png", "color-background": ".png", "depth-input": ".png", "depth-background": ".png",
     "label": ".png", "camera-intrinsics": ".txt", "camera-pose": ".txt",
@@ -74,6 +75,7 @@ TOTE_BASE = 0.03                    # tote floor height above the table
 SETTLE_STEPS = 600                  # 3 s: the 90th-percentile fastest object is then below ~1.5 cm/s
 TIMESTEP = 0.005
 MAX_ATTEMPTS = 10
+COLUMN_SPACING = 0.16               # metres between drop columns: two of the largest primitives fit
 
 POSITIVE_MAX_TILT_DEG = 25.0
 POSITIVE_MAX_SPREAD_DEG = 3.0
@@ -100,9 +102,11 @@ class Sample:
 
 
 def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, width: int = 640,
-             height: int = 480) -> dict:
+             height: int = 480, workers: int = 1) -> dict:
     """Write the dataset to `out` and return its summary; skips when `out` already holds a complete one
-    made with the same parameters (the marker file is written last, so an interrupted run regenerates)."""
+    made with the same parameters (the marker file is written last, so an interrupted run regenerates).
+    Images are rendered by `workers` processes; each derives from its own seed, so any count gives the
+    same bytes."""
     out = Path(out)
     parameters = {"version": GENERATOR_VERSION, "n_train": n_train, "n_test": n_test, "seed": seed,
                   "width": width, "height": height}
@@ -116,11 +120,10 @@ def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, w
     ids = [f"{i:06d}" for i in range(n_train + n_test)]
     label_counts = np.zeros(3, dtype=np.int64)
     redraws = 0
-    for index, image_id in enumerate(ids):
-        sample, attempt = render_labelled(seed, index, width, height)
+    jobs = [(out, seed, index, width, height) for index in range(len(ids))]
+    for attempt, counts in parallel_map(_render_and_write, jobs, workers, chunksize=8):
         redraws += attempt
-        _write_sample(out, image_id, sample)
-        label_counts += [np.count_nonzero(sample.label == v) for v in (NEGATIVE, POSITIVE, NEUTRAL)]
+        label_counts += counts
     _remove_stale(out, ids)
     write_bytes(out / "train-split.txt", "".join(f"{i}\n" for i in ids[:n_train]).encode())
     write_bytes(out / "test-split.txt", "".join(f"{i}\n" for i in ids[n_train:]).encode())
@@ -130,6 +133,14 @@ def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, w
     summary = {"train": n_train, "test": n_test, "redraws": redraws, "label_fraction": label_fraction}
     write_bytes(marker, (json.dumps({"parameters": parameters, "summary": summary}, indent=2) + "\n").encode())
     return summary
+
+
+def _render_and_write(job: tuple[Path, int, int, int, int]) -> tuple[int, np.ndarray]:
+    """Render image `index`, write its files; (redraws, label counts). Runs in a worker process."""
+    out, seed, index, width, height = job
+    sample, attempt = render_labelled(seed, index, width, height)
+    _write_sample(out, f"{index:06d}", sample)
+    return attempt, np.array([np.count_nonzero(sample.label == v) for v in (NEGATIVE, POSITIVE, NEUTRAL)])
 
 
 def render_labelled(seed: int, index: int, width: int, height: int) -> tuple[Sample, int]:
@@ -161,7 +172,7 @@ def render_scene(rng: np.random.Generator, width: int, height: int) -> Sample:
 
 def scene_xml(rng: np.random.Generator) -> str:
     """MJCF of a tote on a table, a jittered camera and 5-15 primitives stacked in columns above the tote
-    (columns, so that no two start interpenetrating)."""
+    (columns, so that no two start interpenetrating) at random places (`drop_columns`)."""
     hx, hy = TOTE_INNER_HALF
     wall_half_z = TOTE_WALL_HEIGHT / 2
     t = TOTE_WALL_HALF_THICKNESS
@@ -180,14 +191,13 @@ def scene_xml(rng: np.random.Generator) -> str:
         '<material name="table" texture="table" texrepeat="6 6"/>',
     ]
     bodies = []
-    columns = [(x, y) for x in (-0.6, 0, 0.6) for y in (-0.5, 0.5)]
+    columns = drop_columns(rng)
     column_tops = [TOTE_BASE] * len(columns)
     for i in range(int(rng.integers(5, 16))):
         shape = rng.choice(list(SHAPE_WEIGHTS), p=list(SHAPE_WEIGHTS.values()))
         size, radius = _shape_size(shape, rng)
         column = i % len(columns)
-        x = columns[column][0] * hx + rng.uniform(-0.03, 0.03)
-        y = columns[column][1] * hy + rng.uniform(-0.03, 0.03)
+        x, y = columns[column] + rng.uniform(-0.01, 0.01, 2)
         z = column_tops[column] + radius + 0.01
         column_tops[column] = z + radius
         quat = rng.normal(size=4)
@@ -217,6 +227,20 @@ def scene_xml(rng: np.random.Generator) -> str:
     {''.join(bodies)}
   </worldbody>
 </mujoco>"""
+
+
+def drop_columns(rng: np.random.Generator) -> list[np.ndarray]:
+    """3-6 drop points anywhere over the tote floor, COLUMN_SPACING apart: objects land in new places
+    in every scene, so an image-blind prior map of where grasps are stays weak."""
+    hx, hy = TOTE_INNER_HALF
+    wanted, columns = int(rng.integers(3, 7)), []
+    for _ in range(400):
+        p = rng.uniform([-0.75 * hx, -0.7 * hy], [0.75 * hx, 0.7 * hy])
+        if all(np.hypot(*(p - q)) >= COLUMN_SPACING for q in columns):
+            columns.append(p)
+            if len(columns) == wanted:
+                break
+    return columns
 
 
 def suction_labels(depth: np.ndarray, geom: np.ndarray, intrinsics: np.ndarray, pose: np.ndarray,

@@ -35,16 +35,19 @@ from eval.data.expressions import describe
 from eval.data.files import MARKER, finished_summary, png
 from eval.data.tabletop import CLUTTER_LEVELS, TAKES, SeenObject, clutter_level, simulate_sequence
 from pipeline.io import write_bytes
+from pipeline.parts import parallel_map
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 SUB_DATASET = "SYN10"
 SPLITS = ("train", "val", "test")
-EVAL_FRACTION = 0.15          # of the sequences, each for val and test
+VAL_FRACTION, TEST_FRACTION = 0.125, 0.375  # of the sequences (a large test split: tight intervals)
 
 
-def generate(out: Path, *, sequences: int = 12, seed: int = 0, width: int = 640, height: int = 480) -> dict:
+def generate(out: Path, *, sequences: int = 12, seed: int = 0, width: int = 640, height: int = 480,
+             workers: int = 1) -> dict:
     """Writes the dataset under `out` and returns its summary; a complete run with the same
-    parameters is left as it is. OCID-Ref's consumer expects the default 640x480."""
+    parameters is left as it is. OCID-Ref's consumer expects the default 640x480. Sequences are
+    rendered by `workers` processes, each from its own seed: any count gives the same bytes."""
     if sequences < 3:
         raise ValueError("need at least 3 sequences: one each for train, val and test")
     out = Path(out)
@@ -59,16 +62,11 @@ def generate(out: Path, *, sequences: int = 12, seed: int = 0, width: int = 640,
     split_of = _split_sequences(sequences, seed)
     records: dict[str, dict[str, dict]] = {split: {} for split in SPLITS}
     next_sentence_id = 0
-    for seq in range(sequences):
-        wording, templates_used = np.random.default_rng([seed, seq, 1]), Counter()
-        for take in simulate_sequence(seq, seed=seed, width=width, height=height):
-            scene_path = image_path(seq, take.take_id)
-            write_bytes(out / "OCID-dataset" / scene_path, png(take.rgb[..., ::-1]))
-            write_bytes(out / "OCID-dataset" / scene_path.replace("/rgb/", "/label/"), png(take.label))
-            for sentence_type, sentence, target in describe(take, wording, templates_used):
-                records[split_of[seq]][str(next_sentence_id)] = _record(seq, take.take_id, target, sentence,
-                                                                        sentence_type, take.objects)
-                next_sentence_id += 1
+    jobs = [(out, seq, seed, width, height) for seq in range(sequences)]
+    for seq, seq_records in enumerate(parallel_map(_render_sequence, jobs, workers, chunksize=1)):
+        for record in seq_records:
+            records[split_of[seq]][str(next_sentence_id)] = record
+            next_sentence_id += 1
 
     summary = _summary(records, split_of, sequences)
     for split in ("val", "test"):
@@ -79,6 +77,19 @@ def generate(out: Path, *, sequences: int = 12, seed: int = 0, width: int = 640,
         write_bytes(out / f"{split}_expressions.json", _json(records[split]))
     write_bytes(marker, _json({"parameters": parameters, "summary": summary}))
     return summary
+
+
+def _render_sequence(job: tuple[Path, int, int, int, int]) -> list[dict]:
+    """Render sequence `seq`, write its images; its records in order. Runs in a worker process."""
+    out, seq, seed, width, height = job
+    wording, templates_used, records = np.random.default_rng([seed, seq, 1]), Counter(), []
+    for take in simulate_sequence(seq, seed=seed, width=width, height=height):
+        scene_path = image_path(seq, take.take_id)
+        write_bytes(out / "OCID-dataset" / scene_path, png(take.rgb[..., ::-1]))
+        write_bytes(out / "OCID-dataset" / scene_path.replace("/rgb/", "/label/"), png(take.label))
+        for sentence_type, sentence, target in describe(take, wording, templates_used):
+            records.append(_record(seq, take.take_id, target, sentence, sentence_type, take.objects))
+    return records
 
 
 def image_path(seq: int, take_id: int) -> str:
@@ -92,11 +103,12 @@ def sequence_path(seq: int) -> str:
 
 
 def _split_sequences(sequences: int, seed: int) -> dict[int, str]:
-    n_eval = max(1, round(EVAL_FRACTION * sequences))
+    n_val, n_test = max(1, round(VAL_FRACTION * sequences)), max(1, round(TEST_FRACTION * sequences))
+    n_test = min(n_test, sequences - n_val - 1)
     order = np.random.default_rng([seed]).permutation(sequences)
-    split_of = {int(s): "test" for s in order[:n_eval]}
-    split_of.update({int(s): "val" for s in order[n_eval:2 * n_eval]})
-    split_of.update({int(s): "train" for s in order[2 * n_eval:]})
+    split_of = {int(s): "test" for s in order[:n_test]}
+    split_of.update({int(s): "val" for s in order[n_test:n_test + n_val]})
+    split_of.update({int(s): "train" for s in order[n_test + n_val:]})
     return split_of
 
 

@@ -15,6 +15,8 @@ lines and missing files, naming the file.
 from __future__ import annotations
 
 import hashlib
+import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +25,10 @@ import torch
 import torch.nn.functional as F
 from PIL import Image
 
-from pipeline.io import sha256_file
+from safetensors import safe_open
+from safetensors.torch import save_file
+
+from pipeline.io import atomic_output, sha256_file
 
 from ..images import DataError, pad_square, read_rgb, resize_uint8
 
@@ -121,15 +126,61 @@ def load_split(root: Path, ids: list[str], digest) -> GraspSplit:
     return GraspSplit(kept, torch.stack(images), torch.stack(labels), torch.stack(inside), skipped)
 
 
-def load(root: str | Path) -> ArcDataset:
+def load(root: str | Path, cache: str | os.PathLike | None = None) -> ArcDataset:
+    """The dataset under `root`; with `cache` (a folder), the preprocessed tensors are kept there
+    keyed by the content digest, so later runs on the same bytes skip decoding and resizing."""
     root = find_root(root)
     ids = {name: read_split(root / f"{name}-split.txt") for name in ("train", "test")}
     overlap = sorted(set(ids["train"]) & set(ids["test"]))
     if overlap:
         raise DataError(f"{root}: ids in both train-split.txt and test-split.txt: {overlap[:5]}")
+    if cache is not None:
+        digest = content_digest(root, ids)
+        stored = Path(cache) / "grasp-data" / f"{digest}.safetensors"
+        if stored.is_file():
+            return _read_stored(root, stored, digest)
     digest = hashlib.sha256()
     splits = {}
     for name in ("train", "test"):
         digest.update(f"{name}:{sha256_file(root / f'{name}-split.txt')}\n".encode())
         splits[name] = load_split(root, ids[name], digest)
-    return ArcDataset(root, splits["train"], splits["test"], digest.hexdigest())
+    ds = ArcDataset(root, splits["train"], splits["test"], digest.hexdigest())
+    if cache is not None:
+        _store(ds, Path(cache) / "grasp-data" / f"{ds.digest}.safetensors")
+    return ds
+
+
+def content_digest(root: Path, ids: dict[str, list[str]]) -> str:
+    """The digest `load` computes (split files, then each image and label in split order), without
+    decoding anything."""
+    digest = hashlib.sha256()
+    for name in ("train", "test"):
+        digest.update(f"{name}:{sha256_file(root / f'{name}-split.txt')}\n".encode())
+        for i in ids[name]:
+            for p in (root / "color-input" / f"{i}.png", root / "label" / f"{i}.png"):
+                if not p.is_file():
+                    raise DataError(f"missing {'image' if 'color' in p.parent.name else 'label'} {p}")
+                digest.update(f"{p.relative_to(root)}:{sha256_file(p)}\n".encode())
+    return digest.hexdigest()
+
+
+def _store(ds: ArcDataset, path: Path) -> None:
+    tensors = {f"{name}.{k}": getattr(split, k).contiguous()
+               for name, split in (("train", ds.train), ("test", ds.test)) for k in ("images", "labels", "inside")}
+    meta = {"ids": json.dumps({"train": ds.train.ids, "test": ds.test.ids}),
+            "skipped": json.dumps({"train": ds.train.skipped, "test": ds.test.skipped}), "preprocessing": PREPROCESSING}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(path) as tmp:
+        save_file(tensors, str(tmp), metadata=meta)
+
+
+def _read_stored(root: Path, path: Path, digest: str) -> ArcDataset:
+    with safe_open(str(path), "pt") as f:
+        meta = f.metadata()
+        if meta.get("preprocessing") != PREPROCESSING:
+            raise DataError(f"{path}: stored with other preprocessing; delete it")
+        t = {k: f.get_tensor(k) for k in f.keys()}
+    ids, skipped = json.loads(meta["ids"]), json.loads(meta["skipped"])
+    splits = {name: GraspSplit(ids[name], t[f"{name}.images"], t[f"{name}.labels"], t[f"{name}.inside"], skipped[name])
+              for name in ("train", "test")}
+    return ArcDataset(root, splits["train"], splits["test"], digest)

@@ -59,26 +59,45 @@ class PooledPrecision:
     def __init__(self) -> None:
         self.tp = {k: 0 for k in LEVELS}
         self.fp = {k: 0 for k in LEVELS}
+        self.per_image = {k: [] for k in LEVELS}      # (tp, fp) of each image, in update order
         self.positives = self.labelled = 0
 
     def update(self, q: torch.Tensor, labels: torch.Tensor, inside: torch.Tensor | None = None) -> None:
-        """q, labels [B, H, W]; `inside` [B, H, W] bool: the pixels that compete (default all)."""
+        """q, labels [B, H, W]; `inside` [B, H, W] bool: the pixels that compete (default all).
+        Images sharing one `inside` mask (all of them, for ARC's fixed 640 x 480) are thresholded
+        together; torch.quantile along a dimension equals the per-image call."""
         if inside is None:
             inside = torch.ones_like(labels, dtype=torch.bool)
-        for i in range(len(q)):
-            self._update_one(q[i][inside[i]].float(), labels[i][inside[i]])
+        start = 0
+        while start < len(q):
+            end = start + 1
+            while end < len(q) and torch.equal(inside[end], inside[start]):
+                end += 1
+            where = inside[start]
+            self._update_rows(q[start:end][:, where].float(), labels[start:end][:, where])
+            start = end
 
-    def _update_one(self, flat: torch.Tensor, lab: torch.Tensor) -> None:
+    def _update_rows(self, flat: torch.Tensor, lab: torch.Tensor) -> None:
+        """flat, lab [b, n]: the competing pixels of b images."""
+        pos, neg = lab == POSITIVE, lab == NEGATIVE
+        levels = [level for level in LEVELS.values() if level is not None]
+        quantiles = dict(zip(levels, torch.quantile(flat, torch.tensor(levels, dtype=flat.dtype), dim=1)))
         for name, level in LEVELS.items():
-            t = flat.max() - 1e-4 if level is None else torch.quantile(flat, level)
-            selected = flat > t
-            self.tp[name] += int((selected & (lab == POSITIVE)).sum())
-            self.fp[name] += int((selected & (lab == NEGATIVE)).sum())
-        self.positives += int((lab == POSITIVE).sum())
+            t = flat.max(1).values - 1e-4 if level is None else quantiles[level]
+            selected = flat > t[:, None]
+            tp, fp = (selected & pos).sum(1), (selected & neg).sum(1)
+            self.tp[name] += int(tp.sum())
+            self.fp[name] += int(fp.sum())
+            self.per_image[name] += list(zip(tp.tolist(), fp.tolist()))
+        self.positives += int(pos.sum())
         self.labelled += int((lab != IGNORE).sum())
 
     def compute(self) -> dict[str, float]:
         return {k: self.tp[k] / (self.tp[k] + self.fp[k] + 1e-8) for k in LEVELS}
+
+    def counts(self) -> dict[str, tuple[list[int], list[int]]]:
+        """Per level, the (numerator, denominator) of each image: TP and TP + FP, for `eval.stats`."""
+        return {k: ([tp for tp, _ in v], [tp + fp for tp, fp in v]) for k, v in self.per_image.items()}
 
     def chance(self) -> float:
         """Precision of selecting labelled pixels at random: the split's positive rate."""

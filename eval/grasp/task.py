@@ -1,15 +1,18 @@
 """Grasp affordance harness: frozen features -> MAP (25 latents, a 5 x 5 grid) -> SETR-PUP -> 80 x 80
-3-class map, with the reference's cross-validation and model selection.
+3-class map, with the reference's cross-validation and model selection, repeated over head seeds.
 
-Folds (reference §1.2): the sorted train ids; fold k validates on ids[k*n_val:(k+1)*n_val] and trains
-on the rest. In each fold the epoch with the best validation Top-1 % precision ("p99") is kept; the
-reported test numbers are those of the fold with the lowest validation loss (as the reference's
-code does; its comment says p99). The mean and spread over folds are reported too. Fold k's head is
-seeded with (seed + k), so every fold is reproducible on its own.
+Per head seed s (seed + 1000 s; s = 0 is the reference's single seed): folds (reference §1.2) are
+the sorted train ids, fold k validating on ids[k*n_val:(k+1)*n_val] and training on the rest, its
+head seeded with (seed_s + k). In each fold the epoch with the best validation Top-1 % precision
+("p99") is kept; the seed's test numbers are those of the fold with the lowest validation loss (as
+the reference's code does; its comment says p99). Each headline metric is reported as the mean over
+seeds with a 95 % interval (`eval/stats.py`) from per-image TP / FP counts.
+
+The trivial baselines (`eval/baselines.py`: prior, chance) skip features and heads and go through the
+same metric, seeds and interval.
 """
 from __future__ import annotations
 
-import statistics
 import time
 from dataclasses import asdict, dataclass, replace
 
@@ -17,12 +20,18 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ..features import features
+from .. import stats
+from ..baselines import Baseline, grasp_logits
+from ..features import cache_root, features, standardized
 from ..featurizer import GRASP_PROMPT
-from ..fit import FitConfig, fit, predict
+from ..fit import COLLAPSED, FitConfig, fit, predict, prediction_spread
 from ..heads import Adapter, Pooler, SegmentationHead
+from ..seeds import map_seeds
 from . import data as arc
-from .metrics import IGNORE, PooledPrecision, positive_map
+from .metrics import IGNORE, LEVELS, PooledPrecision, positive_map
+
+HEADLINE = {"top1_pct": "p99", "top5_pct": "p95", "top10_pct": "p90", "top1": "top1"}   # name -> level
+SEED_STRIDE = 1000
 
 
 @dataclass
@@ -30,14 +39,18 @@ class GraspConfig(FitConfig):
     epochs: int = 50
     batch_size: int = 64
     folds: int = 5
-    n_val: int | None = None        # None: 170 (the reference) if the split allows, else len // (folds + 1)
+    n_val: int | None = None        # None: 170 (the reference) if the split allows (fold_size)
     n_latents: int = 25
     reference_compat: bool = False  # the authors' softmax axis and blur (see metrics.py)
     select_epoch: str = "p99"       # the validation metric that picks each fold's epoch ("loss": lowest)
+    route: bool = False             # start the MAP routed to its grid cells (eval/routing.py)
 
 
 def fold_size(n_train: int, cfg: GraspConfig) -> int:
-    n_val = cfg.n_val if cfg.n_val is not None else (170 if n_train > 5 * 170 else n_train // (cfg.folds + 1))
+    """cfg.n_val, else the reference's 170 when five folds of it fit, else a quarter of the split
+    (at most 1 / (folds + 1) of it)."""
+    n_val = cfg.n_val if cfg.n_val is not None else (
+        170 if n_train > cfg.folds * 170 else n_train // max(cfg.folds + 1, 4))
     if n_val < 1 or cfg.folds * n_val >= n_train:
         raise ValueError(f"{cfg.folds} folds of {n_val} validation images need more than "
                          f"{cfg.folds * n_val} training images; the split has {n_train}")
@@ -49,61 +62,114 @@ def segmentation_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tenso
     return F.cross_entropy(logits, labels.long(), ignore_index=IGNORE)
 
 
+def score(logits: torch.Tensor, labels: torch.Tensor, inside: torch.Tensor, cfg: GraspConfig) -> PooledPrecision:
+    pooled = PooledPrecision()
+    pooled.update(positive_map(logits, cfg.reference_compat), labels, None if cfg.reference_compat else inside)
+    return pooled
+
+
 def evaluate(adapter: nn.Module, table, ids: torch.Tensor, labels: torch.Tensor, inside: torch.Tensor,
              cfg: GraspConfig) -> dict:
     logits = predict(adapter, table, ids, cfg.eval_batch_size)
-    pooled = PooledPrecision()
-    pooled.update(positive_map(logits, cfg.reference_compat), labels[ids], None if cfg.reference_compat else inside[ids])
-    return {"loss": float(segmentation_loss(logits, labels[ids])), **pooled.compute()}
+    return {"loss": float(segmentation_loss(logits, labels[ids])), **score(logits, labels[ids], inside[ids], cfg).compute()}
 
 
-def run(featurizer, data_root, cfg: GraspConfig | None = None, cache=None, log=print) -> dict:
-    cfg = cfg or GraspConfig()
-    t0 = time.perf_counter()
-    ds = arc.load(data_root)
-    n_train, n_test = len(ds.train.ids), len(ds.test.ids)
-    images = torch.cat([ds.train.images, ds.test.images])
-    labels = torch.cat([ds.train.labels, ds.test.labels])
-    inside = torch.cat([ds.train.inside, ds.test.inside])
-    prompt = GRASP_PROMPT if featurizer.accepts_language else None
-    table, path, hit = features("grasp", featurizer, items=len(images), load_item=lambda i: (images[i], prompt),
-                                index=range(len(images)), texts=None, data_digest=ds.digest,
-                                preprocessing=f"{arc.PREPROCESSING}|prompt={prompt}", cache=cache)
-    t_feat = time.perf_counter()
-    log(f"grasp: {n_train} train / {n_test} test images, features {tuple(table.tokens.shape)} "
-        f"({'cached' if hit else 'computed'}: {path})")
+def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, cfg: GraspConfig, seed: int) -> dict:
+    """One head seed over every fold: the selected fold's test scores and per-image counts."""
     n_val = fold_size(n_train, cfg)
     test_ids = torch.arange(n_train, n_train + n_test)
-    folds = []
+    route = table.grid if cfg.route and cfg.extractor == "map" and table.grid is not None else None
+    folds, chosen = [], None
     for k in range(cfg.folds):
         val_ids = torch.arange(k * n_val, (k + 1) * n_val)
         train_ids = torch.cat([torch.arange(0, k * n_val), torch.arange((k + 1) * n_val, n_train)])
-        torch.manual_seed(cfg.seed + k)
-        pooler = Pooler(cfg.extractor, table.dim, cfg.n_latents, featurizer.n_heads, max_width=cfg.max_width)
-        adapter = Adapter(pooler, SegmentationHead(pooler.out_dim, cfg.n_latents))
-        result = fit(adapter, table, train_ids, labels, segmentation_loss,
-                     lambda a: evaluate(a, table, val_ids, labels, inside, cfg), cfg.select_epoch, replace(cfg, seed=cfg.seed + k),
-                     maximize=cfg.select_epoch != "loss")
+        t = standardized(table, train_ids) if cfg.standardize else table
+        torch.manual_seed(seed + k)
+        pooler = Pooler(cfg.extractor, t.dim, cfg.n_latents, heads, width=cfg.width, route_grid=route)
+        adapter = Adapter(pooler, SegmentationHead(pooler.out_dim, cfg.n_latents), cfg.precision)
+        result = fit(adapter, t, train_ids, labels, segmentation_loss,
+                     lambda a: evaluate(a, t, val_ids, labels, inside, cfg), cfg.select_epoch,
+                     replace(cfg, seed=seed + k), maximize=cfg.select_epoch != "loss")
         adapter.load_state_dict(result.state)
-        val = evaluate(adapter, table, val_ids, labels, inside, cfg)
-        test = evaluate(adapter, table, test_ids, labels, inside, cfg)
-        folds.append({"fold": k, "epoch": result.epoch, "validation": val, "test": test})
-        log(f"  fold {k}: epoch {result.epoch}, val loss {val['loss']:.4f} p99 {val['p99']:.3f}, "
-            f"test p99 {test['p99']:.3f}")
-    chosen = min(folds, key=lambda f: f["validation"]["loss"])
+        val = evaluate(adapter, t, val_ids, labels, inside, cfg)
+        logits = predict(adapter, t, test_ids, cfg.eval_batch_size)
+        scored = score(logits, labels[test_ids], inside[test_ids], cfg)
+        fold = {"fold": k, "epoch": result.epoch, "validation": val,
+                "test": {"loss": float(segmentation_loss(logits, labels[test_ids])), **scored.compute()},
+                "history": result.history}
+        q = positive_map(logits, cfg.reference_compat)
+        where = inside[test_ids].all(0)
+        fold["spread"] = round(prediction_spread(q[:, where], (labels[test_ids][:, where] == 1).float()), 4)
+        folds.append(fold)
+        if chosen is None or val["loss"] < chosen[0]["validation"]["loss"]:
+            chosen = (fold, scored)
+    fold, scored = chosen
+    return {"seed": seed, "selected_fold": fold["fold"], "test": {k: fold["test"][k] for k in LEVELS},
+            "spread": fold["spread"], "collapsed": fold["spread"] < COLLAPSED, "routed": route is not None,
+            "folds": folds, "counts": scored.counts(), "n_val": n_val}
+
+
+def baseline_seed(baseline: Baseline, ds, labels, inside, n_train: int, n_test: int, cfg: GraspConfig, seed: int) -> dict:
+    test_ids = torch.arange(n_train, n_train + n_test)
+    logits = grasp_logits(baseline.name, ds.train.labels, n_test, seed)
+    scored = score(logits, labels[test_ids], inside[test_ids], cfg)
+    return {"seed": seed, "test": scored.compute(), "counts": scored.counts()}
+
+
+def run(model, data_root, cfg: GraspConfig | None = None, cache=None, log=print, workers: int = 1) -> dict:
+    """Evaluate a featurizer (or a `Baseline`) on the ARC-layout dataset under `data_root`; head
+    seeds train on `workers` processes (eval/seeds.py: the same bytes for any count)."""
+    cfg = cfg or GraspConfig()
+    t0 = time.perf_counter()
+    ds = arc.load(data_root, cache=cache_root(cache))
+    n_train, n_test = len(ds.train.ids), len(ds.test.ids)
+    labels = torch.cat([ds.train.labels, ds.test.labels])
+    inside = torch.cat([ds.train.inside, ds.test.inside])
+    seeds = [cfg.seed + SEED_STRIDE * s for s in range(cfg.seeds)]
+    info = {}
+    if isinstance(model, Baseline):
+        runs = [baseline_seed(model, ds, labels, inside, n_train, n_test, cfg, s) for s in seeds]
+        t_feat = t0
+    else:
+        images = torch.cat([ds.train.images, ds.test.images])
+        prompt = GRASP_PROMPT if model.accepts_language else None
+        table, path, hit = features("grasp", model, items=len(images), load_item=lambda i: (images[i], prompt),
+                                    index=range(len(images)), texts=None, data_digest=ds.digest,
+                                    preprocessing=f"{arc.PREPROCESSING}|prompt={prompt}", cache=cache,
+                                    precision=cfg.precision)
+        t_feat = time.perf_counter()
+        log(f"grasp: {n_train} train / {n_test} test images, features {tuple(table.tokens.shape)} "
+            f"({'cached' if hit else 'computed'}: {path})")
+        info = {"feature_cache": str(path), "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
+                "grid": list(table.grid) if table.grid else None,
+                "resolution": getattr(model, "resolution", None)}
+        heads = cfg.map_heads or model.n_heads
+        runs = map_seeds(train_seed, [(heads, table, labels, inside, n_train, n_test, cfg, s) for s in seeds], workers)
+        for r in runs:
+            log(f"  seed {r['seed']}: " + "; ".join(f"fold {f['fold']} epoch {f['epoch']} val p99 "
+                                                     f"{f['validation']['p99']:.3f} test p99 {f['test']['p99']:.3f}"
+                                                     for f in r["folds"]))
     chance = PooledPrecision()
+    test_ids = torch.arange(n_train, n_train + n_test)
     chance.update(torch.zeros(n_test, 80, 80), labels[test_ids], inside[test_ids])
+    counts = {name: ([r["counts"][level][0] for r in runs], [r["counts"][level][1] for r in runs])
+              for name, level in HEADLINE.items()}
+    metrics = {name: stats.summarize(*c) for name, c in counts.items()}
+    for r in runs:
+        r.pop("counts")
     t_end = time.perf_counter()
+    log(f"grasp {model.name}: " + ", ".join(f"{k} {v['mean']} {v['ci95']}" for k, v in metrics.items()))
     return {
-        "task": "grasp", "model": featurizer.name, "featurizer": featurizer.identity,
-        "test": {k: chosen["test"][k] for k in ("top1", "p99", "p95", "p90")},
-        "selected_fold": chosen["fold"],
-        "test_mean_over_folds": {k: statistics.fmean(f["test"][k] for f in folds) for k in ("top1", "p99", "p95", "p90")},
-        "test_std_over_folds": {k: statistics.pstdev(f["test"][k] for f in folds) for k in ("top1", "p99", "p95", "p90")},
-        "chance_precision": chance.chance(),
-        "folds": folds, "n_val": n_val, "n_train": n_train, "n_test": n_test,
+        "task": "grasp", "model": model.name, "featurizer": model.identity, "metrics": metrics,
+        "seeds": runs, "seed_t_interval": {name: stats.t_interval([r["test"][HEADLINE[name]] for r in runs])
+                                           for name in HEADLINE},
+        "collapsed": any(r.get("collapsed", False) for r in runs),
+        "chance_precision": chance.chance(), "interval": stats.METHOD,
+        "n_train": n_train, "n_test": n_test, "features": info,
         "skipped_unlabelled": {"train": ds.train.skipped, "test": ds.test.skipped},
         "config": asdict(cfg), "selection": {"epoch": f"best validation {cfg.select_epoch}", "fold": "min validation loss"},
-        "data": {"root": str(ds.root), "sha256": ds.digest}, "feature_cache": str(path), "feature_cache_hit": hit,
+        "data": {"root": str(ds.root), "sha256": ds.digest},
+        "items": {"groups": ds.test.ids, "metrics": {name: {"num": c[0], "den": c[1]} for name, c in counts.items()}},
         "seconds": {"features": round(t_feat - t0, 2), "heads": round(t_end - t_feat, 2), "total": round(t_end - t0, 2)},
     }
+

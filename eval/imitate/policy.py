@@ -22,7 +22,7 @@ import torch.nn.functional as F
 
 from models import Encoded
 
-from ..heads import Pooler
+from ..heads import Pooler, capped_width
 
 PROPRIO = 4        # hand xyz, gripper opening: Meta-World's obs[:4]
 
@@ -33,7 +33,7 @@ class WaypointPolicy(nn.Module):
         super().__init__()
         self.max_keyframes = max_keyframes
         self.register_buffer("gripper_values", torch.as_tensor(sorted({round(float(g), 2) for g in gripper_values})))
-        self.pooler = Pooler(extractor, dim, 1, heads, text_dim, max_width)
+        self.pooler = Pooler(extractor, dim, 1, heads, text_dim, capped_width(extractor, dim, max_width))
         self.mlp = nn.Sequential(nn.Linear(self.pooler.out_dim + PROPRIO + max_keyframes, hidden), nn.ReLU(),
                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 3 + len(self.gripper_values)))
         for name, size in (("proprio_mean", PROPRIO), ("proprio_std", PROPRIO), ("delta_mean", 3), ("delta_std", 3)):

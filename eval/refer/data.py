@@ -18,7 +18,9 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
+from PIL import Image
 
 from pipeline.io import sha256_file
 
@@ -107,6 +109,31 @@ def load_image(path: Path) -> torch.Tensor:
         raise DataError(f"{path}: expected {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}, got {rgb.shape[1]}x{rgb.shape[0]}")
     side = max(IMAGE_SIZE) + 32
     return resize_uint8(pad_square(torch.from_numpy(rgb).permute(2, 0, 1), side, 0), IMAGE_RES)
+
+
+def label_path(image: Path) -> Path:
+    """OCID keeps each RGB image's instance labels at the same name under ``label/`` beside ``rgb/``."""
+    return image.parent.parent / "label" / image.name
+
+
+def object_boxes(image: Path) -> list[tuple[int, tuple[int, int, int, int]]]:
+    """(instance id, tight (x, y, w, h) box in the 224-px frame) of every object of `image`'s label
+    image (16-bit, 0 = table / background, ids in the order the objects were placed), by id."""
+    path = label_path(image)
+    if not path.is_file():
+        raise DataError(f"missing label image {path} (the object set of {image.name})")
+    with Image.open(path) as im:
+        label = np.array(im)
+    if label.ndim != 2 or (label.shape[1], label.shape[0]) != IMAGE_SIZE:
+        raise DataError(f"{path}: expected a single-channel {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} label image, "
+                        f"got shape {label.shape}")
+    out = []
+    for i in np.unique(label):
+        if i == 0:
+            continue
+        ys, xs = np.nonzero(label == i)
+        out.append((int(i), box_to_224((int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1))))
+    return out
 
 
 @dataclass

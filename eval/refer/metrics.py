@@ -32,9 +32,11 @@ class GroundingAccuracy:
     def __init__(self) -> None:
         self.hits = [0, 0, 0]
         self.count = [0, 0, 0]
+        self.per_example: list[bool] = []     # hit of each example, in update order
 
     def update(self, pred_xywh: torch.Tensor, target_xywh: torch.Tensor, clutter: torch.Tensor) -> None:
         hit = pairwise_iou(pred_xywh, target_xywh) > THRESHOLD
+        self.per_example += hit.tolist()
         for c in range(len(CLUTTER)):
             sel = clutter == c
             self.hits[c] += int(hit[sel].sum())

@@ -1,0 +1,154 @@
+"""python -m eval calibrate <grasp|refer> --data DIR --out DIR [--noise 0.5 1 2] [task options]
+
+Runs a ladder of featurizers of known quality through a task exactly as models are run (same
+profile, seeds, heads, intervals) and says what the task can detect at this size:
+
+  oracle            ground-truth tokens (eval/oracle.py): the ceiling
+  oracle+noise<s>   the same plus Gaussian noise of s x each dimension's std (eval/ladder.py)
+  pixel-stats       per-patch colour statistics: informative, learning-free
+  random            a frozen random tiny network
+  constant          the same tokens for every image, no language: must score at the image-blind
+                    level (grasp: the `prior` baseline, refer: `mean-box`), which runs alongside
+
+With `--reuse DIR`, the oracle and random rungs are read from DIR/<rung> (the baseline runs) when
+they ran with the same configuration, cut to this run's seeds. Checks written to details.json: the noise ladder (oracle, then growing noise, then constant) is
+monotone within its intervals (each rung's mean at most the previous rung's upper bound, and the
+previous rung's mean at least this one's lower bound); constant overlaps the image-blind baseline;
+pixel-stats is not below constant. `detectable` gives, from the rungs' bootstrap standard errors,
+the smallest difference between two representations that a 5 % test detects with 80 % power at
+this test size and seed count (eval/stats.py). calibration.png plots the headline metric against the
+noise level with its intervals, the other rungs as bands. Exit status 2 on bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+import torch
+
+from . import stats
+from .images import DataError
+from .results import write_results
+
+HEADLINE = {"grasp": "top1_pct", "refer": "acc25"}
+BLIND = {"grasp": "prior", "refer": "mean-box"}
+
+
+def ladder(task: str, data: Path, noise: list[float], seed: int):
+    """[(rung name, noise level or None, featurizer)] in the expected order."""
+    from .baselines import Baseline
+    from .featurizer import random_featurizer
+    from .ladder import NoisyFeaturizer, constant
+    from .plugins import load_plugin
+    if task == "grasp":
+        from .grasp import data as arc
+        from .oracle import grasp_oracle
+        oracle = grasp_oracle(arc.load(data))
+    else:
+        from .oracle import refer_oracle
+        from .refer import data as ocid
+        oracle = refer_oracle(ocid.load(data), ocid.load_image, ocid.box_to_224)
+    scale = torch.stack(list(oracle.lookup.values())).flatten(0, -2).std(0)
+    rungs = [("oracle", 0.0, oracle)]
+    rungs += [(f"oracle+noise{s:g}", s, NoisyFeaturizer(oracle, s, scale)) for s in noise]
+    rungs += [("constant", None, constant()), ("pixel-stats", None, load_plugin("eval.ladder:pixel_stats")),
+              ("random", None, random_featurizer(seed)), (BLIND[task], None, Baseline(BLIND[task]))]
+    return rungs
+
+
+def reused(folder: Path | None, rung: str, cfg) -> dict | None:
+    """The result of `rung` under `folder` (e.g. results/eval/grasp/oracle, as the baseline stages
+    write it) cut to the first cfg.seeds head seeds, if it ran with this configuration and at least
+    that many seeds (seed s is the same run whatever the seed count); else None."""
+    from dataclasses import asdict
+    if folder is None or not (folder / rung / "details.json").is_file() or not (folder / rung / "items.json").is_file():
+        return None
+    details = json.loads((folder / rung / "details.json").read_text())
+    mine, theirs = asdict(cfg), dict(details.get("config", {}))
+    if len(details.get("seeds", [])) < cfg.seeds or {**theirs, "seeds": cfg.seeds} != mine:
+        return None
+    items = json.loads((folder / rung / "items.json").read_text())
+    k = cfg.seeds
+    items["metrics"] = {m: {"num": v["num"][:k], "den": v["den"][:k]} for m, v in items["metrics"].items()}
+    metrics = {m: stats.summarize(v["num"], v["den"]) for m, v in items["metrics"].items()}
+    return {"metrics": metrics, "items": items, "collapsed": any(s.get("collapsed", False) for s in details["seeds"][:k]),
+            "seconds": {"total": 0.0}, "reused": str(folder / rung)}
+
+
+def checks(task: str, results: dict[str, dict], noise: list[float]) -> dict:
+    metric = HEADLINE[task]
+    m = {name: r[metric] for name, r in results.items()}
+    order = ["oracle"] + [f"oracle+noise{s:g}" for s in sorted(noise)] + ["constant"]
+    violations = []
+    for hi, lo in zip(order, order[1:]):
+        if m[lo]["mean"] > m[hi]["ci95"][1] or m[hi]["mean"] < m[lo]["ci95"][0]:
+            violations.append(f"{lo} ({m[lo]['mean']}) above {hi} ({m[hi]['mean']}) beyond their intervals")
+    return {
+        "metric": metric, "order": order, "monotone": not violations, "violations": violations,
+        "constant_at_blind_level": stats.overlaps(m["constant"], m[BLIND[task]]),
+        "pixel_stats_not_below_constant": m["pixel-stats"]["ci95"][1] >= m["constant"]["ci95"][0],
+        "pixel_stats_above_constant": m["pixel-stats"]["ci95"][0] > m["constant"]["ci95"][1],
+        "oracle_above_random": m["oracle"]["ci95"][0] > m["random"]["ci95"][1],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .__main__ import ModelError, add_task_options, run_task, task_config
+    ap = argparse.ArgumentParser(prog="python -m eval calibrate", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("task", choices=("grasp", "refer"))
+    ap.add_argument("--data", type=Path, required=True)
+    ap.add_argument("--out", type=Path, default=None, help="default results/calibration/<task>")
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.5, 1.0, 2.0],
+                    help="noise levels, in standard deviations of each oracle dimension")
+    ap.add_argument("--reuse", type=Path, default=None,
+                    help="folder of finished runs (e.g. results/eval/grasp) whose oracle / random to reuse "
+                         "when they ran with this configuration")
+    task = argv[0] if argv else None
+    add_task_options(ap, task if task in ("grasp", "refer") else "grasp")
+    a = ap.parse_args(argv)
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    out = a.out or Path("results/calibration") / a.task
+    log = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    try:
+        cfg, _ = task_config(a.task, a)
+        results, rungs, items = {}, [], {}
+        for name, level, featurizer in ladder(a.task, a.data, a.noise, cfg.seed):
+            r = reused(a.reuse, name, cfg) if name in ("oracle", "random") else None
+            log(f"calibrate {a.task}: {name}" + (f" (reusing {r['reused']})" if r else ""))
+            if r is None:
+                r = run_task(a.task, featurizer, a.data, cfg, a.cache, log=lambda m: None, workers=a.workers)
+            results[name] = r["metrics"]
+            items[name] = r["items"]
+            se = {k: round(stats.standard_error(v["num"], v["den"]), 4) for k, v in r["items"]["metrics"].items()}
+            rungs.append({"name": name, "noise": level, "featurizer": featurizer.identity, "metrics": r["metrics"],
+                          "standard_error": se, "collapsed": r.get("collapsed", False),
+                          "reused": r.get("reused") is not None, "seconds": r["seconds"]["total"]})
+    except (DataError, ModelError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    metric = HEADLINE[a.task]
+    trained = [r for r in rungs if r["name"] != BLIND[a.task]]
+    se = statistics.median(r["standard_error"][metric] for r in trained)
+    result = {
+        "task": a.task, "profile": a.profile, "data": str(a.data), "seeds": cfg.seeds, "rungs": rungs,
+        "checks": checks(a.task, results, a.noise), "interval": stats.METHOD,
+        "detectable": {"metric": metric, "median_standard_error": round(se, 4),
+                       "difference": round(stats.detectable_difference(se), 4), "alpha": 0.05, "power": 0.8,
+                       "test_groups": len(next(iter(items.values()))["groups"])},
+    }
+    write_results(out, result, {"checks": result["checks"], "detectable": result["detectable"]})
+    from .report import calibration_figure
+    calibration_figure(result, out / "calibration.png")
+    c = result["checks"]
+    log(f"calibrate {a.task}: monotone {c['monotone']}, constant at the blind level {c['constant_at_blind_level']}, "
+        f"detectable difference {result['detectable']['difference']} ({metric})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
