@@ -37,7 +37,9 @@ embed:
   threads: 1                # one thread and a fixed batch: bit-identical features run to run
 
 pretrain:                   # one DVC stage per model: python -m train fit --config train/configs/<model>.yaml
-  models: [v-cond, v-dual, v-gen, v-cond-nolang, r-mvp, r-r3m-vit, r-r3m-rn50, r-m3ae]
+  # the paper's core comparison; add v-dual, v-cond-nolang, r-r3m-rn50, r-m3ae (here and in
+  # evaluate.models) for every model: ~12 min more on 2 cores, past the 30-min default budget
+  models: [v-cond, v-gen, r-mvp, r-r3m-vit]
 
 proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref layouts (eval/data/)
   grasp:
@@ -49,7 +51,7 @@ proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref
     seed: 0
 
 evaluate:                   # python -m eval <task>: point proxy.* at nothing and `--data` at the real sets
-  models: [v-cond, v-gen, r-mvp, r-r3m-vit]   # any of pretrain.models (all eight: ~13 min more, see README)
+  models: [v-cond, v-gen, r-mvp, r-r3m-vit]   # any of pretrain.models
   tasks: [grasp, refer]
   profile: sample           # sample: the proxies on this CPU; paper: the reference protocol
   seeds: 5                  # head seeds per evaluation (each metric: mean, 95 % interval, n)
@@ -61,7 +63,7 @@ evaluate:                   # python -m eval <task>: point proxy.* at nothing an
 
 calibrate:                  # python -m eval calibrate: oracle + noise, pixel statistics, random, constant
   seeds: 3                  # its oracle and random rungs are the first seeds of the baseline runs (both must be listed)
-  noise: 0.5 1 2 4          # noise levels, in standard deviations of each oracle dimension
+  noise: 1 2 4              # noise levels, in standard deviations of each oracle dimension
 
 intent:                     # models with a vision-language score, side by side in one run and plot
   models: runs/v-gen/export,runs/r-r3m-vit/export,oracle,random

@@ -1,4 +1,4 @@
-"""python -m eval calibrate <grasp|refer> --data DIR --out DIR [--noise 0.5 1 2] [task options]
+"""python -m eval calibrate <grasp|refer> --data DIR --out DIR [--noise 1 2 4] [--reuse DIR] [task options]
 
 Runs a ladder of featurizers of known quality through a task exactly as models are run (same
 profile, seeds, heads, intervals) and says what the task can detect at this size:
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("task", choices=("grasp", "refer"))
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=None, help="default results/calibration/<task>")
-    ap.add_argument("--noise", type=float, nargs="+", default=[0.5, 1.0, 2.0],
+    ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 2.0, 4.0],
                     help="noise levels, in standard deviations of each oracle dimension")
     ap.add_argument("--reuse", type=Path, default=None,
                     help="folder of finished runs (e.g. results/eval/grasp) whose oracle / random to reuse "
