@@ -320,6 +320,9 @@ stages:
     deps:
       - results/eval/grasp
       - results/eval/refer
+      - results/eval/control
+      - results/eval/imitate
+      - results/eval/intent
       - results/calibration
       - eval/report.py
       - eval/stats.py
@@ -331,7 +334,7 @@ stages:
       - results/report:
           cache: false
 
-  intent:                # zero-shot intent scoring (issue 6) on held-out rendered expert episodes
+  intent:                # zero-shot intent scoring on held-out expert episodes of shared-scene task pairs
     cmd: >-
       python -m eval intent --model ${intent.models} --profile ${evaluate.profile}
       --out results/eval/intent --cache ${evaluate.cache}
@@ -340,14 +343,19 @@ stages:
       - runs/r-r3m-vit/export
       - eval/intent
       - eval/results.py
+      - eval/stats.py
       - eval/control/demos.py
+      - eval/imitate/scenes.py
       - eval/imitate/tasks.py
       - eval/imitate/instructions
+      - pipeline/video.py
     params:
       - intent
       - evaluate.profile
     outs:
       - results/eval/intent/details.json:
+          cache: false
+      - results/eval/intent/items.json:
           cache: false
       - results/eval/intent/plots:
           cache: false
@@ -355,7 +363,7 @@ stages:
       - results/eval/intent/metrics.json:
           cache: false
 
-  control:               # single-task visuomotor control (issue 6): BC on frozen features, live Meta-World rollouts
+  control:               # single-task visuomotor control: BC on frozen features (no language), live Meta-World rollouts
     matrix:
       model: ${episodic.models}
     cmd: >-
@@ -365,6 +373,7 @@ stages:
       - runs/${item.model}/export
       - eval/control
       - eval/results.py
+      - eval/stats.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -375,6 +384,8 @@ stages:
       - episodic.control_args
     outs:
       - results/eval/control/${item.model}/details.json:
+          cache: false
+      - results/eval/control/${item.model}/items.json:
           cache: false
     metrics:
       - results/eval/control/${item.model}/metrics.json:
@@ -389,6 +400,7 @@ stages:
     deps:
       - eval/control
       - eval/results.py
+      - eval/stats.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -400,11 +412,13 @@ stages:
     outs:
       - results/eval/control/${item.model}/details.json:
           cache: false
+      - results/eval/control/${item.model}/items.json:
+          cache: false
     metrics:
       - results/eval/control/${item.model}/metrics.json:
           cache: false
 
-  imitate:               # language-conditioned keyframe imitation, clean and distractor splits (issue 6)
+  imitate:               # language-conditioned keyframe imitation on shared-scene task pairs, clean and distractor splits
     matrix:
       model: ${episodic.models}
     cmd: >-
@@ -415,6 +429,7 @@ stages:
       - eval/imitate
       - eval/control
       - eval/results.py
+      - eval/stats.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -425,6 +440,8 @@ stages:
       - episodic.imitate_args
     outs:
       - results/eval/imitate/${item.model}/details.json:
+          cache: false
+      - results/eval/imitate/${item.model}/items.json:
           cache: false
     metrics:
       - results/eval/imitate/${item.model}/metrics.json:
@@ -440,6 +457,7 @@ stages:
       - eval/imitate
       - eval/control
       - eval/results.py
+      - eval/stats.py
       - eval/features.py
       - eval/featurizer.py
       - eval/heads.py
@@ -451,6 +469,36 @@ stages:
     outs:
       - results/eval/imitate/${item.model}/details.json:
           cache: false
+      - results/eval/imitate/${item.model}/items.json:
+          cache: false
     metrics:
       - results/eval/imitate/${item.model}/metrics.json:
+          cache: false
+
+  imitate-blind:         # the same model with every instruction removed: which-task must fall to chance
+    cmd: >-
+      python -m eval imitate --model runs/${episodic.blind}/export --language-blind --profile ${evaluate.profile}
+      ${episodic.imitate_args} --cache ${evaluate.cache} --out results/eval/imitate/language-blind
+    deps:
+      - runs/${episodic.blind}/export
+      - eval/imitate
+      - eval/control
+      - eval/results.py
+      - eval/stats.py
+      - eval/features.py
+      - eval/featurizer.py
+      - eval/heads.py
+      - pipeline/sample/render.py
+      - pipeline/sample/rollout.py
+    params:
+      - evaluate.profile
+      - episodic.blind
+      - episodic.imitate_args
+    outs:
+      - results/eval/imitate/language-blind/details.json:
+          cache: false
+      - results/eval/imitate/language-blind/items.json:
+          cache: false
+    metrics:
+      - results/eval/imitate/language-blind/metrics.json:
           cache: false

@@ -62,14 +62,15 @@ evaluate:                   # python -m eval <task>: point proxy.* at nothing an
   cache: results/eval-cache # frozen features, keyed by weights, data content and preprocessing
 
 calibrate:                  # python -m eval calibrate: oracle + noise, pixel statistics, random, constant
-  seeds: 3                  # its oracle and random rungs are the first seeds of the baseline runs (both must be listed)
-  noise: 1 2 4              # noise levels, in standard deviations of each oracle dimension
+  seeds: 2                  # its oracle and random rungs are the first seeds of the baseline runs (both must be listed)
+  noise: 1 4              # noise levels, in standard deviations of each oracle dimension
 
-intent:                     # models with a vision-language score, side by side in one run and plot
-  models: runs/v-gen/export,runs/r-r3m-vit/export,oracle,random
+intent:                     # scorers side by side in one run: models with a vision-language score and the baselines
+  models: runs/v-gen/export,runs/r-r3m-vit/export,oracle,random,time   # time: the frame index (tracks progress, knows no instruction)
 
-episodic:                   # control and imitate (issue 6): live MuJoCo rollouts, minutes per model
+episodic:                   # control and imitate: live MuJoCo rollouts, minutes per model
   models: [v-cond]          # runs/<model>/export, any of pretrain.models
-  baselines: [oracle]       # ground-truth object state (the upper bound); `random` adds a chance level
-  control_args: --tasks button-press-topdown --steps 1500 --eval-every 1500   # any `python -m eval control` option over the profile
-  imitate_args: --tasks drawer-open drawer-close button-press-topdown coffee-button coffee-push   # any `python -m eval imitate` option
+  baselines: [oracle, random]   # ground-truth object state (the upper bound) and a frozen random network
+  blind: v-cond             # imitate's language-blind row: this model with every instruction removed
+  control_args: --seeds 0 1 2   # any `python -m eval control` option over the profile
+  imitate_args: --seeds 3   # any `python -m eval imitate` option over the profile

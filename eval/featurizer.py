@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -61,6 +62,32 @@ def _per_frame(preprocess: Callable, images: torch.Tensor) -> torch.Tensor:
     return x.view(B, F_, *x.shape[1:])
 
 
+class _RememberedLM(nn.Module):
+    """A frozen language model that returns its earlier output for a batch of (ids, mask) it has seen:
+    rollouts encode one instruction (or the <NULL> caption) at every step, and the frozen LM took
+    more than half of a tiny V-Cond's time per query. The same batch gives the same bytes."""
+
+    def __init__(self, lm: nn.Module, size: int = 32):
+        super().__init__()
+        self.inner, self.size, self._memo = lm, size, OrderedDict()
+
+    def forward(self, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        key = (tuple(ids.shape), ids.cpu().numpy().tobytes(), mask.cpu().numpy().tobytes())
+        if key in self._memo:
+            self._memo.move_to_end(key)
+            return self._memo[key]
+        out = self._memo[key] = self.inner(ids, mask)
+        if len(self._memo) > self.size:
+            self._memo.popitem(last=False)
+        return out
+
+    def __getattr__(self, name: str):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            return getattr(super().__getattr__("inner"), name)
+
+
 class ModelFeaturizer:
     """A network from `models/` (as `models.load` returns it) behind the featurizer contract.
 
@@ -82,6 +109,8 @@ class ModelFeaturizer:
         # R3M's language only shapes its reward head; its encoder is vision-only
         self.accepts_language = cfg.arch in ("voltron", "m3ae") and model.has_language
         self.identity = (identity or f"{name}:{_tensor_digest(model)}") + ("|released" if interface == "released" else "")
+        if self.accepts_language and cfg.arch == "voltron" and isinstance(getattr(model, "lm", None), nn.Module):
+            model.lm = _RememberedLM(model.lm)      # after the identity: it digests the weights by name
 
     def preprocess(self, images: torch.Tensor) -> torch.Tensor:
         return _per_frame(self._preprocess, images)

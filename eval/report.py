@@ -1,11 +1,12 @@
 """python -m eval report [--results results/eval] [--calibration results/calibration] [--out results]
 
-Every grasp / refer result in one place: `<out>/report.json` ({task: {row: {metric: {"mean", "ci95",
-"n"}}}}, a row per evaluated model and per baseline), `<out>/report.md` (per task a table of the
-headline metrics with 95 % intervals, each row marked where it differs significantly from the frozen
-random network by a paired bootstrap on the shared test images, eval/stats.py) and figures under
+Every result in one place: `<out>/report.json` ({task: {row: {metric: {"mean", "ci95", "n"}}}}, a
+row per evaluated model and per baseline), `<out>/report.md` (per task a table of the headline
+metrics with 95 % intervals, each row marked where it differs significantly from the frozen random
+network by a paired bootstrap on the shared test items, eval/stats.py) and figures under
 `<out>/report/` (per task the headline metric with interval whiskers and the baselines as reference
-lines; the calibration ladders). Rows come from `<results>/<task>/<row>/{details,items}.json`.
+lines; the calibration ladders). Rows come from `<results>/<task>/<row>/{metrics,details,items}.json`;
+intent's scorers share one run, `<results>/intent/{metrics,details,items}.json`, keyed by scorer.
 """
 from __future__ import annotations
 
@@ -15,28 +16,53 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from . import stats
 from .results import write_json
 
 TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
-         "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"])}
+         "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"]),
+         "control": ("success", ["success", "final_success"]),
+         "imitate": ("credit", ["credit", "success", "which_task", "distractor_credit"]),
+         "intent": ("contrast", ["contrast", "spearman", "win_rate"])}
 BASELINES = {"grasp": ["oracle", "random", "prior", "chance"],
-             "refer": ["oracle", "random", "mean-box", "random-object", "newest-object"]}
+             "refer": ["oracle", "random", "mean-box", "random-object", "newest-object"],
+             "control": ["oracle", "random"],
+             "imitate": ["oracle", "random", "language-blind"],
+             "intent": ["oracle", "random", "time"]}
+SAMPLES = {"grasp": "head seeds", "refer": "head seeds", "control": "policy seeds", "imitate": "policy seeds",
+           "intent": "episodes"}
 LABELS = {"top1_pct": "Top-1 %", "top5_pct": "Top-5 %", "top10_pct": "Top-10 %", "top1": "Top-1",
-          "acc25": "acc@0.25", "acc25_free": "free", "acc25_touching": "touching", "acc25_stacked": "stacked"}
+          "acc25": "acc@0.25", "acc25_free": "free", "acc25_touching": "touching", "acc25_stacked": "stacked",
+          "success": "success", "final_success": "final success", "credit": "credit", "which_task": "which task",
+          "distractor_credit": "distractor credit", "contrast": "contrast", "spearman": "Spearman",
+          "win_rate": "win rate"}
+
+
+def _read(path: Path):
+    return json.loads(path.read_text())
 
 
 def load_rows(folder: Path) -> dict[str, dict]:
-    """{row: {"details", "items"}} for every result folder under `folder`, models first (sorted),
-    then the baselines in their fixed order."""
-    rows = {}
+    """{row: {"metrics", "details", "items"}} for every result under `folder` (a folder per row, or
+    intent's one run keyed by scorer), models first (sorted), then the baselines in their fixed order."""
+    task, rows = folder.name, {}
+    if (folder / "items.json").is_file():                   # one run, a row per scorer
+        metrics, details, items = (_read(folder / f"{n}.json") for n in ("metrics", "details", "items"))
+        rows = {name: {"metrics": metrics[name], "details": {**details, **details["models"][name]},
+                       "items": items[name]} for name in sorted(metrics)}
     for d in sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []:
-        if (d / "details.json").is_file() and (d / "items.json").is_file():
-            rows[d.name] = {"details": json.loads((d / "details.json").read_text()),
-                            "items": json.loads((d / "items.json").read_text())}
-    task = folder.name
+        if all((d / f"{n}.json").is_file() for n in ("metrics", "details", "items")):
+            rows[d.name] = {n: _read(d / f"{n}.json") for n in ("metrics", "details", "items")}
     order = [r for r in rows if r not in BASELINES.get(task, [])] + [r for r in BASELINES.get(task, []) if r in rows]
     return {r: rows[r] for r in order}
+
+
+def _pair(metric: dict) -> tuple:
+    if "values" in metric:
+        return np.asarray(metric["values"], dtype=np.float64)
+    return metric["num"], metric["den"]
 
 
 def versus_random(rows: dict, metric: str) -> dict[str, dict]:
@@ -47,26 +73,30 @@ def versus_random(rows: dict, metric: str) -> dict[str, dict]:
     out = {}
     for name, row in rows.items():
         items = row["items"]
-        if name == "random" or items["groups"] != ref["groups"]:
+        if name == "random" or items["groups"] != ref["groups"] or metric not in items["metrics"]:
             continue
-        a, b = items["metrics"][metric], ref["metrics"][metric]
-        out[name] = stats.difference((a["num"], a["den"]), (b["num"], b["den"]))
+        a, b = _pair(items["metrics"][metric]), _pair(ref["metrics"][metric])
+        out[name] = (stats.difference_values(a, b) if isinstance(a, np.ndarray) else stats.difference(a, b))
     return out
 
 
 def _cell(m: dict) -> str:
-    if m["mean"] is None:
+    if m["mean"] is None or None in m["ci95"]:
+        return "–" if m["mean"] is None else f"{m['mean']:.3f}"
         return "–"
     return f"{m['mean']:.3f} [{m['ci95'][0]:.3f}, {m['ci95'][1]:.3f}]"
 
 
 def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: dict) -> str:
     lines = ["# Evaluation report", "",
-             "Every number is the mean over head seeds with a 95 % interval (" + stats.METHOD + "); n = head seeds. "
-             "▲ / ▼: significantly above / below the frozen random network (paired bootstrap over the shared "
-             "test images, 5 %); = : not distinguishable from it. Baselines are listed below the models.", ""]
+             "Every number is a mean with a 95 % interval (" + stats.METHOD + "; episodic tasks resample seeds "
+             "and episodes the same way); n = head seeds (grasp, refer), policy seeds (control, imitate) or "
+             "episodes (intent). ▲ / ▼: significantly above / below the frozen random network (paired bootstrap "
+             "over the shared test items, 5 %); = : not distinguishable from it. Baselines are listed below the "
+             "models.", ""]
     for task, rows in report.items():
         headline, metrics = TASKS[task]
+        metrics = [m for m in metrics if any(m in row for row in rows.values())]
         lines += [f"## {task}", "", notes[task], ""]
         lines.append("| row | " + " | ".join(LABELS[m] for m in metrics) + " | n | vs random | note |")
         lines.append("|---|" + "---|" * (len(metrics) + 3))
@@ -75,7 +105,7 @@ def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: 
             mark = "" if name == "random" else "–" if d is None else ("▲" if d["significant"] and d["mean"] > 0
                                                                         else "▼" if d["significant"] else "=")
             note = notes.get((task, name), "")
-            lines.append(f"| {name} | " + " | ".join(_cell(row[m]) for m in metrics)
+            lines.append(f"| {name} | " + " | ".join(_cell(row[m]) if m in row else "–" for m in metrics)
                          + f" | {row[headline]['n']} | {mark} | {note} |")
         lines.append("")
         if task in figures:
@@ -160,23 +190,37 @@ def calibration_figure(cal: dict, path: Path) -> None:
     _finish(plt, fig, ax, LABELS[metric], f"{cal['task']} calibration ({cal['seeds']} seeds)", path)
 
 
+def _task_note(task: str, rows: dict) -> str:
+    first = next(iter(rows.values()))
+    d, groups = first["details"], len(first["items"]["groups"])
+    where = f" on `{d['data']['root']}`" if isinstance(d.get("data"), dict) and "root" in d["data"] else ""
+    unit = {"grasp": "test images", "refer": "test images", "control": "held-out episodes per seed",
+            "imitate": "evaluation episodes per seed", "intent": "episodes"}[task]
+    return f"Profile `{d.get('profile', '?')}`, {groups} {unit}{where}; n = {SAMPLES[task]}."
+
+
+def _row_note(task: str, d: dict) -> str:
+    flags = (["collapsed head"] if d.get("collapsed") else []) + \
+            ([f"language: {d['fusion']}"] if d.get("fusion") else [])
+    if task in ("control", "imitate") and "language" in d:
+        flags.append(f"language: {d['language']}")
+    if task == "imitate" and d.get("blind_model"):
+        flags.append(f"{d['blind_model']} with every instruction removed")
+    return ", ".join(flags)
+
+
 def build(results: Path, calibration: Path, out: Path) -> dict:
     report, sig, notes, cals, figures = {}, {}, {}, {}, {}
     for task, (headline, metrics) in TASKS.items():
         rows = load_rows(results / task)
         if not rows:
             continue
-        report[task] = {name: {m: row["details"]["metrics"][m] for m in metrics} for name, row in rows.items()}
+        report[task] = {name: {m: row["metrics"][m] for m in metrics if m in row["metrics"]}
+                        for name, row in rows.items()}
         sig[task] = versus_random(rows, headline)
-        first = next(iter(rows.values()))["details"]
-        n_test = first.get("n_test") or first.get("n", {}).get("test")
-        notes[task] = (f"Profile `{first.get('profile', '?')}`, {n_test} test "
-                       f"{'images' if task == 'grasp' else 'expressions'} on `{first['data']['root']}`.")
+        notes[task] = _task_note(task, rows)
         for name, row in rows.items():
-            d = row["details"]
-            flags = (["collapsed head"] if d.get("collapsed") else []) + \
-                    ([f"language: {d['fusion']}"] if d.get("fusion") else [])
-            notes[(task, name)] = ", ".join(flags)
+            notes[(task, name)] = _row_note(task, row["details"])
         figures[task] = f"report/{task}.png"
         task_figure(task, report[task], out / figures[task])
         cal_file = calibration / task / "details.json"
@@ -185,7 +229,7 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
             figures[f"calibration-{task}"] = f"report/calibration-{task}.png"
             calibration_figure(cals[task], out / figures[f"calibration-{task}"])
     if not report:
-        raise FileNotFoundError(f"no grasp or refer results under {results}")
+        raise FileNotFoundError(f"no results under {results} for any of {', '.join(TASKS)}")
     write_json(out / "report.json", report)
     text = markdown(report, sig, notes, cals, figures)
     (out / "report.md").parent.mkdir(parents=True, exist_ok=True)

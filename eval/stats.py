@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 REPLICATES = 2000
 CONFIDENCE = 0.95
@@ -40,7 +39,10 @@ def _as_counts(num, den) -> tuple[np.ndarray, np.ndarray]:
 
 def per_seed(num, den) -> np.ndarray:
     """The pooled ratio of each seed: [S] (NaN for a seed with nothing counted)."""
-    num, den = _as_counts(num, den)
+    return _per_seed(*_as_counts(num, den))
+
+
+def _per_seed(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     total = den.sum(1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, num.sum(1) / np.where(total > 0, total, 1), np.nan)
@@ -67,8 +69,31 @@ def _group_weights(G: int, rng: np.random.Generator, replicates: int) -> np.ndar
 
 def summarize(num, den, replicates: int = REPLICATES, seed: int = SEED) -> dict:
     """{"mean", "ci95": [low, high], "n"} of the mean over seeds of the pooled ratio, rounded to 4 digits."""
-    num, den = _as_counts(num, den)
-    values = per_seed(num, den)
+    return _summary(*_as_counts(num, den), replicates, seed)
+
+
+def _as_values(values) -> tuple[np.ndarray, np.ndarray]:
+    v = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    if v.ndim != 2 or v.size == 0:
+        raise ValueError(f"values must be a [seeds, items] array, got shape {v.shape}")
+    finite = np.isfinite(v)
+    return np.where(finite, v, 0.0), finite.astype(np.float64)
+
+
+def summarize_values(values, replicates: int = REPLICATES, seed: int = SEED) -> dict:
+    """`summarize` for plain per-item values [seeds, items] (a rank correlation, a credit; negative
+    allowed, NaN = not counted): the mean over seeds of each seed's item mean, items and seeds
+    resampled together."""
+    return _summary(*_as_values(values), replicates, seed)
+
+
+def difference_values(a, b, replicates: int = REPLICATES, seed: int = SEED) -> dict:
+    """`difference` for plain per-item values of two runs on the same items."""
+    return difference(_as_values(a), _as_values(b), replicates, seed, checked=True)
+
+
+def _summary(num: np.ndarray, den: np.ndarray, replicates: int, seed: int) -> dict:
+    values = _per_seed(num, den)
     if not np.isfinite(values).any():
         return {"mean": None, "ci95": [None, None], "n": int(num.shape[0])}
     rng = np.random.default_rng(seed)
@@ -86,10 +111,10 @@ def standard_error(num, den, replicates: int = REPLICATES, seed: int = SEED) -> 
     return float(np.nanstd(_replicates(num, den, _group_weights(num.shape[1], rng, replicates), rng), ddof=1))
 
 
-def difference(a: tuple, b: tuple, replicates: int = REPLICATES, seed: int = SEED) -> dict:
+def difference(a: tuple, b: tuple, replicates: int = REPLICATES, seed: int = SEED, checked: bool = False) -> dict:
     """mean(a) - mean(b) for two runs on the same test groups: {"mean", "ci95", "significant"}.
     `a` and `b` are (num, den) pairs with the same number of groups, in the same order."""
-    (an, ad), (bn, bd) = _as_counts(*a), _as_counts(*b)
+    (an, ad), (bn, bd) = (a, b) if checked else (_as_counts(*a), _as_counts(*b))
     if an.shape[1] != bn.shape[1]:
         raise ValueError(f"the runs have {an.shape[1]} and {bn.shape[1]} test groups: not the same test set")
     rng = np.random.default_rng(seed)
@@ -97,7 +122,7 @@ def difference(a: tuple, b: tuple, replicates: int = REPLICATES, seed: int = SEE
     reps = _replicates(an, ad, w, rng) - _replicates(bn, bd, w, rng)
     alpha = (1 - CONFIDENCE) / 2
     low, high = np.nanquantile(reps, [alpha, 1 - alpha])
-    mean = float(np.nanmean(per_seed(an, ad)) - np.nanmean(per_seed(bn, bd)))
+    mean = float(np.nanmean(_per_seed(an, ad)) - np.nanmean(_per_seed(bn, bd)))
     return {"mean": round(mean, 4), "ci95": [round(float(low), 4), round(float(high), 4)],
             "significant": bool(low > 0 or high < 0)}
 
@@ -109,6 +134,7 @@ def t_interval(values, confidence: float = CONFIDENCE) -> list[float | None]:
         return [None, None]
     if np.ptp(v) == 0:
         return [round(float(v[0]), 4)] * 2
+    from scipy import stats     # here: importing scipy.stats costs ~1 s in every evaluation process
     low, high = stats.t.interval(confidence, len(v) - 1, loc=v.mean(), scale=stats.sem(v))
     return [round(float(low), 4), round(float(high), 4)]
 
@@ -116,6 +142,7 @@ def t_interval(values, confidence: float = CONFIDENCE) -> list[float | None]:
 def detectable_difference(se: float, alpha: float = 0.05, power: float = 0.8) -> float:
     """Smallest true difference between two runs of standard error `se` each that a two-sided test
     at level `alpha` detects with probability `power`: (z_{1-alpha/2} + z_power) * sqrt(2) * se."""
+    from scipy import stats
     return float((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) * math.sqrt(2) * se)
 
 

@@ -57,11 +57,13 @@ def test_repro_twice_and_switch_dataset(project):
                proxy__grasp__n_train=7, proxy__grasp__n_test=2, proxy__refer__sequences=3,
                evaluate__models=["v-gen", "r-r3m-vit"], evaluate__released=["r-r3m-vit"], evaluate__seeds=2,
                evaluate__baselines__grasp=["oracle", "random", "prior"], evaluate__baselines__refer=["oracle", "random", "mean-box"],
-               calibrate__seeds=1, calibrate__noise="1",   # oracle and random reused from the baseline runs episodic__baselines=["oracle"],
+               calibrate__seeds=1, calibrate__noise="1",   # oracle and random reused from the baseline runs
+               episodic__blind="v-gen",
                episodic__control_args="--tasks button-press-topdown --demos-per-task 2 --steps 20 "
-                                      "--eval-every 20 --episodes 1 --resolution 64",
-               episodic__imitate_args="--tasks button-press-topdown --demos-per-task 2 --episodes 1 "
-                                      "--steps 20 --resolution 64")
+                                      "--eval-every 20 --episodes 1 --resolution 64 --seeds 0 1",
+               episodic__imitate_args="--tasks drawer-open drawer-close --demos-per-task 2 --episodes 1 "
+                                      "--steps 20 --resolution 64 --seeds 2",
+               intent__models="runs/v-gen/export,oracle,random,time")
     recipe = work / "train" / "configs" / "r-r3m-vit.yaml"         # 6 training clips: batches of 4
     cfg = yaml.safe_load(recipe.read_text())
     cfg["data"]["batch_size"] = 4
@@ -72,21 +74,28 @@ def test_repro_twice_and_switch_dataset(project):
                   "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
                   "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@mean-box", "calibrate@grasp",
                   "calibrate@refer", "report", "intent", "control@v-gen", "control-baseline@oracle",
-                  "imitate@v-gen", "imitate-baseline@oracle"):
+                  "control-baseline@random", "imitate@v-gen", "imitate-baseline@oracle", "imitate-baseline@random",
+                  "imitate-blind"):
         assert f"Running stage '{stage}'" in out
     assert (work / "manifests" / "index" / "epoch-001.parquet").is_file()
     assert sorted(p.name for p in (work / "shards").glob("*.tar"))[0] == "frames-000000.tar"
     assert (work / "runs" / "v-gen" / "export" / "model.safetensors").is_file()
     shown = sh(work, *dvc, "metrics", "show").stdout
     assert "runs/v-gen/metrics.json" in shown and "results/eval/grasp/v-gen/metrics.json" in shown
-    assert "acc25.mean" in shown and "top1_pct.mean" in shown and "v-gen/spearman" in shown
+    assert "acc25.mean" in shown and "top1_pct.mean" in shown and "v-gen.contrast.mean" in shown
     report = json.loads((work / "results" / "report.json").read_text())
     assert set(report["grasp"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "prior"}
     assert set(report["refer"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "mean-box"}
-    assert all(m["n"] == 2 for rows in report.values() for row in rows.values() for m in row.values())
-    assert "results/eval/control/v-gen/metrics.json" in shown and "mean_max_success" in shown
+    assert set(report["control"]) == {"v-gen", "oracle", "random"}
+    assert set(report["imitate"]) == {"v-gen", "oracle", "random", "language-blind"}
+    assert set(report["intent"]) == {"v-gen", "oracle", "random", "time"}
+    seeds = {"grasp": 2, "refer": 2, "control": 2, "imitate": 2}
+    assert all(m["n"] == seeds[t] for t, rows in report.items() if t in seeds for row in rows.values()
+               for m in row.values())
+    assert "results/eval/control/v-gen/metrics.json" in shown and "success.mean" in shown
     assert "results/eval/imitate/oracle/metrics.json" in shown and "distractor_credit" in shown
-    assert (work / "results" / "eval" / "intent" / "plots" / "curves.png").stat().st_size > 0
+    assert json.loads((work / "results" / "eval" / "control" / "v-gen" / "details.json").read_text())["language"] is None
+    assert (work / "results" / "eval" / "intent" / "plots" / "scores-oracle.png").stat().st_size > 0
     again = sh(work, *dvc, "repro").stdout
     assert "Running stage" not in again
     assert "up to date" in sh(work, *dvc, "status").stdout.lower()

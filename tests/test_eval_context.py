@@ -49,11 +49,11 @@ def paths(tmp_path_factory):
 def test_control_tables_and_live_frames_pair_with_the_first_frame(paths, tmp_path):
     f = random_featurizer(0, arch="v-dual")
     frames = ImageInput(f, TASK)
-    assert frames.pairs
+    assert frames.pairs and frames.language is None        # control: no language (paper l.389)
     table, _, _ = frames.table(paths, cache=tmp_path)
     images, t = paths[0]["images"], 9
     pair = torch.stack([center_crop(chw(images[0])), center_crop(chw(images[t]))])[None]
-    expect = f(f.preprocess(pair), [frames.language]).tokens[0]
+    expect = f(f.preprocess(pair), None).tokens[0]
     assert torch.allclose(table.tokens[t].float(), expect, atol=1e-2, rtol=1e-2)
     live = frames.encode(images[t], paths[0]["observations"][t], images[0])     # the rollout path
     assert torch.equal(live.tokens[0], table.tokens[t].float())

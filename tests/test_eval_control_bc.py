@@ -12,6 +12,7 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 from eval.control import load_demos, write_demos  # noqa: E402
+from eval.control.demos import TAIL_STEPS  # noqa: E402
 from eval.control.bc import ControlConfig, run, train_run  # noqa: E402
 from eval.control.cli import main  # noqa: E402
 from eval.control.envs import make_env  # noqa: E402
@@ -73,7 +74,8 @@ def test_center_crop_is_r3m_224_of_256():
 def test_features_are_cached_and_training_reduces_loss(setup):
     paths, env, frames, table, proprio, actions, seeds, cache = setup
     assert table.tokens.shape[0] == sum(len(p["actions"]) for p in paths)
-    assert frames.language == "press the button from the top"       # random v-cond takes language
+    assert frames.language is None                                    # control takes no language (paper l.389)
+    assert ImageInput(random_featurizer(0), TASK, language=True).language == "press the button from the top"
     cached, _, hit = frames.table(paths, cache=cache)
     assert hit and torch.equal(cached.tokens, table.tokens)
     live = frames.encode(paths[0]["images"][7], paths[0]["observations"][7])   # the rollout path
@@ -95,8 +97,9 @@ def test_random_features_stay_low(setup):
 def test_oracle_reaches_high_success(demos):
     result = run(ORACLE, CFG, demos=demos, log=lambda m: None)
     (r,) = result["runs"]
-    assert r["max_success"] >= 0.8 and r["max_ever_success"] >= r["max_success"]
-    assert r["final_success"] == r["curve"][-1]["success"]
+    assert r["max_success"] >= 0.8 and r["final_success"] == r["curve"][-1]["success"]
+    for e in r["curve"][-1]["episodes"]:       # an episode ends as a demo is cut: TAIL_STEPS after success
+        assert e["steps"] == (min(HORIZON, e["first_success_step"] + TAIL_STEPS) if e["success"] else HORIZON)
     demo_seeds = {p["init_state"]["seed"] for p in load_demos(demos / CAMERA / f"{TASK}.pickle")}
     assert len(set(r["evaluation_seeds"])) == 5 and not demo_seeds & set(r["evaluation_seeds"])
     assert result["summary"]["all"]["max_success"] == r["max_success"]
@@ -114,20 +117,26 @@ def test_oracle_ignores_images_and_reads_the_state(setup):
 def test_cli_writes_metrics_and_details(demos, tmp_path, capsys):
     out = tmp_path / "out"
     argv = ["--model", "oracle", "--profile", "sample", "--tasks", TASK, "--demos", str(demos), "--steps", "20",
-            "--eval-every", "10", "--episodes", "1", "--horizon", "10", "--resolution", str(RES),
+            "--eval-every", "10", "--episodes", "2", "--horizon", "10", "--resolution", str(RES),
             "--cache", str(tmp_path / "cache"), "--out", str(out)]
     assert main(argv) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert {"mean_max_success", "mean_final_success", f"max_success/{TASK}"} <= set(metrics)
+    assert set(metrics) == {"success", "final_success"}
+    assert all(set(m) == {"mean", "ci95", "n"} and m["n"] == 3 for m in metrics.values())   # the sample's 3 seeds
     assert "seconds" not in metrics and "seconds" not in (out / "details.json").read_text()   # run info only
     details = json.loads((out / "details.json").read_text())
-    (r,) = details["runs"]
-    assert details["config"]["steps"] == 20 and details["profile"] == "sample"
-    assert [e["step"] for e in r["curve"]] == [10, 20]
+    assert details["config"]["steps"] == 20 and details["profile"] == "sample" and details["language"] is None
+    assert [e["step"] for e in details["runs"][0]["curve"]] == [10, 20] and len(details["runs"]) == 3
+    items = json.loads((out / "items.json").read_text())
+    assert items["groups"] == [f"{TASK}/{CAMERA}/5/0", f"{TASK}/{CAMERA}/5/1"]
+    assert np.shape(items["metrics"]["success"]["values"]) == (3, 2)
     timings = json.loads((out / "timings.json").read_text())
-    assert timings["metrics"]["seconds"] > 0 and all(e["seconds"] > 0 for e in timings["details"]["runs"][0]["curve"])
+    assert timings["details"]["seconds"]["total"] > 0 and all(e["seconds"] > 0 for e in timings["details"]["runs"][0]["curve"])
     assert main(argv[:-2] + ["--resolution", "32", "--out", str(out)]) == 2         # demos are 64 px
     assert "pass --resolution 64" in capsys.readouterr().err
+    lang = tmp_path / "lang"
+    assert main([*argv[:1], "random", *argv[2:-2], "--seeds", "0", "--language", "--out", str(lang)]) == 0
+    assert json.loads((lang / "details.json").read_text())["language"] == "task-instruction"
 
 
 def test_kitchen_without_gymnasium_robotics_says_what_to_install(tmp_path, capsys, monkeypatch):

@@ -11,8 +11,10 @@ import pytest  # noqa: E402
 
 from eval.control import generate_demos, reset_episode  # noqa: E402
 from eval.imitate import (  # noqa: E402
-    TASKS, Waypoint, WaypointController, extract_waypoints, load_instructions, partial_credit, with_hand_to_obj,
+    DEFAULT_TASKS, TASKS, Waypoint, WaypointController, extract_waypoints, load_instructions, partial_credit,
+    with_hand_to_obj,
 )
+from eval.imitate.scenes import reset  # noqa: E402
 from eval.imitate.waypoints import MIN_GAP  # noqa: E402
 
 
@@ -187,9 +189,10 @@ def test_credit_rejects_unknown_tasks_and_undefined_progress():
 @pytest.mark.filterwarnings("ignore:Constant\\(s\\) may be too high")
 @pytest.mark.parametrize("task", TASKS)
 def test_experts_earn_every_milestone(sims, task):
-    """The credit rules agree with real Meta-World flags: an expert run reaches all four."""
+    """The credit rules agree with real Meta-World flags: an expert run (from the shared start for
+    tasks in a scene) reaches all four."""
     sim = sims(task)
-    obs, infos = reset_episode(sim, 21), []
+    obs, infos = reset(sim, 21), []
     for _ in range(120):
         obs, _, _, _, info = sim.env.step(np.clip(sim.policy.get_action(obs), -1, 1))
         infos.append(with_hand_to_obj(info, obs))
@@ -203,11 +206,18 @@ def test_instructions_are_varied_and_split():
     got = load_instructions()
     assert list(got) == list(TASKS)
     everything = [t.lower() for ins in got.values() for t in (*ins.train, *ins.heldout)]
-    assert len(everything) == len(set(everything)) == 5 * 25
+    assert len(everything) == len(set(everything)) == len(TASKS) * 25
     for ins in got.values():
         assert len(ins.train) == 20 and len(ins.heldout) == 5
         assert len({t.split()[0] for t in ins.train}) >= 8       # not one template
     assert "open the drawer" in got["drawer-open"].train
+    assert set(DEFAULT_TASKS) <= set(TASKS)
+    for task in DEFAULT_TASKS:                  # the pair is told apart by its verbs
+        texts = [t.lower() for t in (*got[task].train, *got[task].heldout)]
+        if task.endswith("-open"):
+            assert not any({"close", "closed", "shut", "off"} & set(t.replace(",", " ").split()) for t in texts), task
+        else:
+            assert not any(w in t for t in texts for w in ("pull", "turn on", "open it", "open the", "opened")), task
 
 
 def test_instruction_files_are_validated(tmp_path):

@@ -5,13 +5,18 @@ by the scripted experts with `write_demos` when absent, Meta-World only), every 
 the frozen backbone (`inputs`), then per (n demos, seed) a fresh `BCPolicy` trained on the first n
 demos' cached features: MSE to the expert action, Adam, minibatches drawn with replacement (R3M's
 ``np.random.choice``), evaluated every `eval_every` steps and at the last on held-out episodes
-(`rollout`). Reported as R3M does, the max success over evaluations, and also the final success.
-The run's seed seeds the policy's initialisation, its minibatches and its held-out episodes.
+(`rollout`). The paper's protocol (paper l.976): 20k steps of batch 32, evaluated every 5,000 steps
+on 50 held-out episodes, reporting the best evaluation; `eval_every=1000` is R3M's code. The run's
+seed seeds the policy's initialisation, its minibatches and its held-out episodes. No backbone gets
+language unless `language` is set (paper l.389; see `inputs`).
 
-Differences from R3M: it re-encodes every minibatch (the same features, a frozen encoder being
-deterministic), and counts steps in epochs of floor(frames / 32) minibatches, evaluating at the end
-of an epoch that crosses a multiple of 1000, where here evaluations fall exactly on the multiples;
-every evaluation of a run uses the same held-out episodes (see `rollout`). Success rates are
+`success` is reported as R3M does, each seed's best evaluation, as a mean with a 95 % interval
+(`eval.stats.summarize_values`: seeds and held-out episodes resampled together, n = seeds);
+`final_success` the same for the last evaluation. Differences from R3M: it re-encodes every
+minibatch (the same features, a frozen encoder being deterministic), and counts steps in epochs of
+floor(frames / 32) minibatches, evaluating at the end of an epoch that crosses a multiple of the
+period, where here evaluations fall exactly on the multiples; every evaluation of a run uses the same
+held-out episodes, and an episode succeeds as a demo is cut (see `rollout`). Success rates are
 fractions, not percentages.
 """
 from __future__ import annotations
@@ -42,7 +47,7 @@ class ControlConfig:
     demos_per_task: tuple[int, ...] = (5, 10, 25)
     seeds: tuple[int, ...] = (0, 1, 2)
     steps: int = 20_000
-    eval_every: int = 1_000
+    eval_every: int = 5_000           # paper l.976; R3M's code evaluates every 1,000
     episodes: int = 50
     horizon: int = 500
     resolution: int = 256
@@ -51,16 +56,17 @@ class ControlConfig:
     hidden: tuple[int, ...] = (256, 256)
     max_width: int | None = None      # cap on the MAP's width (None: the backbone's)
     demo_seed: int = 0                # seeds the demos' resets (made once, shared by every run)
+    language: bool = False            # the task's instruction to backbones that take language (an ablation)
 
 
-# `sample`: 1-5 minutes a model on 2 CPU cores: 2 tasks x 1 camera x 5 demos x 1 seed, 2 evaluations
-# of 5 episodes of 150 steps at 128 px (the two tasks whose experts finish in ~70-100 steps). 3000
-# steps, as the oracle needed them on drawer-open (1500 left it at 0/10). For a tiny ViT, training
-# (~20 ms a step on 216 tokens) takes about twice as long as the rollouts (~25-50 ms a step).
+# `sample`: the protocol's shape (seeds x periodic held-out evaluations, best one reported) cut to one
+# task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds, 800 steps evaluated at
+# 400 and 800 on 3 episodes of at most 100 steps at 128 px. A tiny ViT takes ~14 ms a training step
+# and ~18 ms a rollout step on 2 cores (~65 s a model; the oracle ~15 s).
 PROFILES = {
     "paper": {},
-    "sample": dict(tasks=("button-press-topdown", "drawer-open"), cameras=("corner",), demos_per_task=(5,),
-                   seeds=(0,), steps=3000, eval_every=1500, episodes=5, horizon=150, resolution=128,
+    "sample": dict(tasks=("button-press-topdown",), cameras=("corner",), demos_per_task=(5,),
+                   seeds=(0, 1, 2), steps=800, eval_every=400, episodes=3, horizon=100, resolution=128,
                    max_width=384),
 }
 
@@ -114,12 +120,12 @@ def train_run(frames, env, table, proprio: torch.Tensor, actions: torch.Tensor, 
         if step % cfg.eval_every == 0 or step == cfg.steps:
             result = evaluate(env, frames, policy, seeds, cfg.horizon)
             curve.append({"step": step, "train_loss": statistics.fmean(losses), **result})
-            log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, success {result['success']:.2f} "
-                f"(ever {result['ever_success']:.2f}), {result['seconds']:.1f} s")
+            log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, success {result['success']:.2f}, "
+                f"{result['seconds']:.1f} s")
             losses = []
-    return {"max_success": max(e["success"] for e in curve), "final_success": curve[-1]["success"],
-            "max_ever_success": max(e["ever_success"] for e in curve),
-            "final_ever_success": curve[-1]["ever_success"], "evaluation_seeds": seeds, "curve": curve,
+    best = max(range(len(curve)), key=lambda i: curve[i]["success"])    # the first of equal ones
+    return {"max_success": curve[best]["success"], "final_success": curve[-1]["success"],
+            "best_step": curve[best]["step"], "evaluation_seeds": seeds, "curve": curve,
             "seconds": {"train": round(t_train, 2), "evaluate": round(sum(e["seconds"] for e in curve), 2)}}
 
 
@@ -139,7 +145,7 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                     raise ValueError(f"horizon {cfg.horizon} exceeds {task}'s {env.max_horizon} steps")
                 paths = prepare_demos(cfg, root, task, camera, log)
                 t1 = time.perf_counter()
-                frames = frame_input(model, task, env, paths[0]["observations"][0])
+                frames = frame_input(model, task, env, paths[0]["observations"][0], cfg.language)
                 table, cache_file, hit = frames.table(paths, cache)
                 t2 = time.perf_counter()
                 obs = np.concatenate([p["observations"] for p in paths])
@@ -147,7 +153,8 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                 actions = torch.as_tensor(np.concatenate([p["actions"] for p in paths]), dtype=torch.float32)
                 ends = np.cumsum([len(p["actions"]) for p in paths])
                 exclude = {int(p["init_state"]["seed"]) for p in paths if "init_state" in p}
-                tables.append({"task": task, "camera": camera, "frames": int(ends[-1]), "feature_cache": cache_file,
+                tables.append({"task": task, "camera": camera, "language": frames.language,
+                               "frames": int(ends[-1]), "feature_cache": cache_file,
                                "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
                                "seconds": {"demos": round(t1 - t0, 2), "features": round(t2 - t1, 2)}})
                 log(f"control: {task} / {camera}: {len(paths)} demos, {ends[-1]} frames, features "
@@ -161,15 +168,35 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                                      "demo_frames": int(ends[n - 1]), **result})
             finally:
                 env.close()
+    languages = {t["language"] for t in tables}
     return {"task": "control", "env": cfg.env, "model": getattr(model, "name", model),
             "featurizer": getattr(model, "identity", model), "config": asdict(cfg), "demos": str(root),
-            "runs": runs, "features": tables, "summary": summarize(runs),
+            "language": "task-instruction" if languages - {None} else None,
+            "runs": runs, "features": tables, "summary": summarize(runs), "items": items(runs),
             "seconds": {"total": round(time.perf_counter() - start, 2)}}
+
+
+def items(runs: list[dict]) -> dict:
+    """Per-episode successes [seeds, groups] of each seed's best and last evaluation; a group is one
+    (task, camera, demo count, held-out episode index), in the same order for every model."""
+    settings = list(dict.fromkeys((r["task"], r["camera"], r["n_demos"]) for r in runs))
+    seeds = list(dict.fromkeys(r["seed"] for r in runs))
+    by = {(r["task"], r["camera"], r["n_demos"], r["seed"]): r for r in runs}
+
+    def values(pick) -> list[list[float]]:
+        return [[float(e["success"]) for t in settings for e in pick(by[(*t, s)])["episodes"]] for s in seeds]
+
+    def best(r):
+        return next(e for e in r["curve"] if e["step"] == r["best_step"])
+
+    groups = [f"{t}/{c}/{n}/{j}" for t, c, n in settings for j in range(len(by[(t, c, n, seeds[0])]["curve"][0]["episodes"]))]
+    return {"groups": groups, "seeds": seeds,
+            "metrics": {"success": {"values": values(best)}, "final_success": {"values": values(lambda r: r["curve"][-1])}}}
 
 
 def summarize(runs: list[dict]) -> dict:
     """Means of each run's numbers: overall, per task, per demo count."""
-    keys = ("max_success", "final_success", "max_ever_success", "final_ever_success")
+    keys = ("max_success", "final_success")
 
     def mean(rs):
         return {k: statistics.fmean(r[k] for r in rs) for k in keys}

@@ -2,15 +2,19 @@
 
 Single-task visuomotor control by behaviour cloning, R3M's protocol on Meta-World v3 (label the
 numbers "Meta-World v3 proxy"): see eval/control/bc.py. `--profile paper` (default) is the paper's
-setting: 5 tasks x 2 cameras x {5, 10, 25} demos x 3 seeds, 20k steps, 50 held-out episodes of 500
-steps every 1k steps at 256 px (90 runs of ~0.5 M rollout steps each: weeks per model on this CPU,
-so cut --episodes/--seeds/--tasks there); `--profile sample` runs in a few minutes.
+setting (paper l.976): 5 tasks x 2 cameras x {5, 10, 25} demos x 3 seeds, 20k steps, 50 held-out
+episodes of 500 steps every 5k steps at 256 px (90 runs of ~0.2 M rollout steps each: days per model
+on this CPU, so cut --episodes/--seeds/--tasks there); `--eval-every 1000` is R3M's code. No
+backbone gets language (paper l.389); `--language` gives language-taking backbones the task's
+instruction, as an ablation. `--profile sample` runs in a few minutes (bc.py says what it cuts).
 Any option given explicitly overrides the profile. Demos are read from (and, for Meta-World, written
 to when missing) `--demos DIR` as <DIR>/<camera>/<task>.pickle; R3M's own pickles load the same way.
 `--env kitchen` evaluates on gymnasium-robotics' FrankaKitchen-v1 (tasks such as microwave, cameras
 default/left_cap/right_cap) from user-supplied demos; it needs gymnasium-robotics installed.
-Writes <out>/metrics.json (headline numbers) and <out>/details.json (every run's curve, the config,
-seeds and timings). Exit status 2 on missing simulators or unusable demos.
+Writes <out>/metrics.json (`success`: each seed's best evaluation, and `final_success`, each as
+{"mean", "ci95", "n"}), <out>/details.json (every run's curve, the config, seeds, the language
+given), <out>/items.json (per-episode successes for paired comparisons) and timings.json. Exit
+status 2 on missing simulators or unusable demos.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from .. import stats
 from ..results import write_results
 
 LISTS = {"tasks": str, "cameras": str, "demos_per_task": int, "seeds": int}
@@ -30,15 +35,8 @@ SCALARS = {"steps": int, "eval_every": int, "episodes": int, "horizon": int, "re
 
 
 def headline(result: dict) -> dict:
-    """Flat numbers for `dvc metrics show`: means over runs, per task, and the time taken."""
-    s = result["summary"]
-    out = {f"mean_{k}": round(v, 4) for k, v in s["all"].items()}
-    for task, m in s["per_task"].items():
-        out[f"max_success/{task}"] = round(m["max_success"], 4)
-        out[f"final_success/{task}"] = round(m["final_success"], 4)
-    out["seconds_per_evaluation"] = round(s["seconds_per_evaluation"], 2)
-    out["seconds"] = result["seconds"]["total"]
-    return out
+    """{"success": {"mean", "ci95", "n"}, "final_success": ...} over seeds x held-out episodes."""
+    return {name: stats.summarize_values(m["values"]) for name, m in result["items"]["metrics"].items()}
 
 
 def _model(name: str, seed: int):
@@ -58,6 +56,8 @@ def main(argv: list[str]) -> int:
                                                             "or ~/.cache/voltron-repro/eval)")
     ap.add_argument("--out", type=Path, default=None, help="default results/eval/control/<model name>")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--language", action="store_true", default=None,
+                    help="give backbones that take language the task's instruction (an ablation)")
     for name, kind in LISTS.items():
         ap.add_argument(f"--{name.replace('_', '-')}", nargs="+", type=kind)
     for name, kind in SCALARS.items():
@@ -79,5 +79,7 @@ def main(argv: list[str]) -> int:
         return 2
     result["profile"] = a.profile
     out = a.out or Path("results/eval/control") / str(result["model"])
-    print(json.dumps(write_results(out, result, headline(result)), sort_keys=True))
+    items = result.pop("items")
+    result["metrics"] = metrics = headline({"items": items})
+    print(json.dumps(write_results(out, result, metrics, extra={"items.json": items}), sort_keys=True))
     return 0

@@ -26,7 +26,7 @@ import os
 import pickle
 import tempfile
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,8 +67,11 @@ class ExpertEpisode:
     env_infos: dict[str, np.ndarray]
 
 
-def expert_episode(sim: TaskSim, env_seed: int, horizon: int, tail: int) -> ExpertEpisode | None:
-    obs = reset_episode(sim, env_seed)
+def expert_episode(sim: TaskSim, env_seed: int, horizon: int, tail: int,
+                   reset: Callable = reset_episode) -> ExpertEpisode | None:
+    """The expert from `reset(sim, env_seed)` until `tail` steps after its first success; None if it
+    does not succeed within `horizon`."""
+    obs = reset(sim, env_seed)
     data = sim.env.data
     init_state = {"seed": env_seed, "rand_vec": np.array(sim.env._last_rand_vec, dtype=np.float64),
                   "qpos": data.qpos.copy(), "qvel": data.qvel.copy()}

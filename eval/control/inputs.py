@@ -7,11 +7,11 @@ demo tables are built one way whatever the backbone:
   renders 256 x 256, resizes to 256 and centre-crops 224; here the frame's central 7/8 is kept
   (224/256 at any render size) and the featurizer's own preprocess resizes and normalises it.
   Demo frames go through the feature cache (`eval.features`) once; live frames are encoded on the
-  fly and rounded to fp16 as the cached training features were. Backbones that take language get
-  the task's instruction (`instruction`, e.g. "open the drawer"): the paper's V-Cond is a
-  language-conditioned encoder, and a fixed per-task sentence is what a single-task policy can know.
-  Vision-only backbones get no language (nor a language pathway): R3M's BC uses none, and one
-  constant sentence per task carries nothing a single-task policy could use.
+  fly and rounded to fp16 as the cached training features were. No backbone gets language: the paper
+  trains single-task control policies without language input (paper l.389), so V-models encode
+  with their <NULL> caption. `language=True` (the CLI's ``--language``, an ablation) gives backbones that
+  take language the task's instruction (`instruction`, e.g. "open the drawer"); vision-only ones
+  still get none, nor a language pathway (R3M's BC has none).
   Two-frame backbones (V-Dual, V-Gen) see (the episode's first frame, the current frame), the pair
   they were pretrained on; a demo's first frame plays the episode's first in training.
 - `StateInput`, the oracle: one token of the env's true object state (`env.state(obs)`), ignoring
@@ -62,9 +62,9 @@ def _ones(tokens: torch.Tensor) -> torch.Tensor:
 class ImageInput:
     uses_images = True
 
-    def __init__(self, featurizer, task: str):
+    def __init__(self, featurizer, task: str, language: bool = False):
         self.featurizer, self.name = featurizer, featurizer.name
-        self.language = instruction(task) if featurizer.accepts_language else None
+        self.language = instruction(task) if language and featurizer.accepts_language else None
         self.embed_dim, self.n_heads = featurizer.embed_dim, featurizer.n_heads
         self.identity = featurizer.identity
         self.pairs = getattr(featurizer, "n_frames", 1) == 2
@@ -98,6 +98,7 @@ class ImageInput:
 class StateInput:
     uses_images = False
     name = identity = ORACLE
+    language = None
     n_heads = 4
 
     def __init__(self, state_fn, state_dim: int):
@@ -113,10 +114,10 @@ class StateInput:
         return Encoded(tokens, _ones(tokens))
 
 
-def frame_input(model, task: str, env, example_obs: np.ndarray):
+def frame_input(model, task: str, env, example_obs: np.ndarray, language: bool = False):
     """`model` is a featurizer or ORACLE; `example_obs` (one observation) sizes the oracle's token."""
     if isinstance(model, str):
         if model != ORACLE:
             raise ValueError(f"unknown input {model!r}: pass a featurizer or {ORACLE!r}")
         return StateInput(env.state, int(env.state(example_obs).shape[-1]))
-    return ImageInput(model, task)
+    return ImageInput(model, task, language)

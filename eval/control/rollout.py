@@ -5,9 +5,10 @@ stream apart from the demos' ``episode_seed(demo_seed, k)``; any seed a demo was
 skipped anyway, so held-out layouts are never training layouts. Every evaluation of a run uses the
 same episodes, so its curve moves only with the policy (R3M shifts its 50 seeds by one per epoch).
 
-Success is Meta-World's ``success`` flag at the last step, as R3M scores Meta-World; "ever" also
-counts an episode that succeeded at some step and then undid it. Actions are the policy's mean
-action, clipped to [-1, 1] as the demos' were.
+An episode succeeds when Meta-World's ``success`` flag first fires within the horizon, and it ends
+`TAIL_STEPS` later, the rule the demos are cut by (`demos.py`), so a policy is scored on what its
+training data showed. (R3M's code instead reads the flag at the horizon's last step.) Actions are the
+policy's mean action, clipped to [-1, 1] as the demos' were.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from collections.abc import Collection
 import numpy as np
 import torch
 
-from .demos import episode_seed
+from .demos import TAIL_STEPS, episode_seed
 
 HELD_OUT = 1_000_000
 
@@ -37,17 +38,18 @@ def rollout(env, frames, policy, env_seed: int, horizon: int) -> dict:
     """One episode; `policy` must be in eval mode."""
     obs = env.reset(env_seed)
     first = start_frame = None
-    success = False
-    for t in range(horizon):
+    t = 0
+    while t < (horizon if first is None else min(horizon, first + TAIL_STEPS)):
         frame = env.render() if frames.uses_images else None
         start_frame = frame if t == 0 else start_frame
         vis = frames.encode(frame, obs, start_frame)
         proprio = torch.as_tensor(obs[:env.proprio_dim], dtype=torch.float32)[None]
         action = policy(vis, proprio)[0].numpy().astype(np.float32)
         obs, success = env.step(np.clip(action, -1.0, 1.0))
+        t += 1
         if success and first is None:
-            first = t + 1
-    return {"seed": env_seed, "success": bool(success), "ever": first is not None, "first_success_step": first}
+            first = t
+    return {"seed": env_seed, "success": first is not None, "first_success_step": first, "steps": t}
 
 
 def evaluate(env, frames, policy, seeds: list[int], horizon: int) -> dict:
@@ -57,6 +59,5 @@ def evaluate(env, frames, policy, seeds: list[int], horizon: int) -> dict:
     episodes = [rollout(env, frames, policy, s, horizon) for s in seeds]
     seconds = time.perf_counter() - start
     return {"success": float(np.mean([e["success"] for e in episodes])),
-            "ever_success": float(np.mean([e["ever"] for e in episodes])),
-            "seconds": round(seconds, 2), "ms_per_step": round(1000 * seconds / (len(seeds) * horizon), 2),
+            "seconds": round(seconds, 2), "ms_per_step": round(1000 * seconds / sum(e["steps"] for e in episodes), 2),
             "episodes": episodes}

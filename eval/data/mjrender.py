@@ -2,7 +2,8 @@
 
 Set ``MUJOCO_GL=egl`` (or ``osmesa``) before importing MuJoCo; `eval.data` does it when unset. On a
 software rasteriser the defaults are very slow, so shadows, reflections and multisampling are turned
-off before the GL context is made (~35 ms instead of ~176 ms a frame).
+off before the GL context is made (~35 ms instead of ~176 ms a frame), and every camera of a process
+shares one GL context: a fresh context costs ~0.5 s of setup per scene, more than rendering it.
 
 Camera conventions written to disk follow ARC / OpenCV: camera frame x right, y down, z forward;
 `pose` is camera-to-world (4x4), `intrinsics` the 3x3 pinhole matrix of MuJoCo's ``fovy``.
@@ -29,6 +30,31 @@ class Frame:
     geom: np.ndarray       # [H, W] int32 geom id per pixel, -1 = background
 
 
+_CONTEXTS: dict[tuple[int, int, int], object] = {}
+
+
+class _SharedContextRenderer(mujoco.Renderer):
+    """`mujoco.Renderer` on its process's one GL context of this size (made on first use, freed at exit);
+    only the model's own render context (`MjrContext`) is made and freed per renderer."""
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+        from mujoco import gl_context
+        key = (os.getpid(), width, height)
+        if key not in _CONTEXTS:
+            _CONTEXTS[key] = gl_context.GLContext(width, height)
+        original, gl_context.GLContext = gl_context.GLContext, lambda w, h: _CONTEXTS[key]
+        try:
+            super().__init__(model, height=height, width=width)
+        finally:
+            gl_context.GLContext = original
+
+    def close(self) -> None:
+        if self._mjr_context is not None:
+            self._gl_context.make_current()
+            self._mjr_context.free()
+        self._mjr_context = self._gl_context = None
+
+
 class SceneCamera:
     """Renders one model from named cameras at a fixed size, cheaply, on CPU GL."""
 
@@ -38,7 +64,7 @@ class SceneCamera:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         self.model, self.width, self.height = model, width, height
-        self._r = mujoco.Renderer(model, height=height, width=width)
+        self._r = _SharedContextRenderer(model, height=height, width=width)
         self._r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self._r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._option = mujoco.MjvOption()

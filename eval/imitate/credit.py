@@ -6,18 +6,24 @@ scores 1.0 even if an earlier test missed (say the hand pushed the object withou
 reach radius); `Credit.reached` keeps the raw per-milestone flags. Milestones, from Meta-World's
 per-step ``info``:
 
-- reach: ``near_object``, except where that flag never fires for the scripted expert (drawer-close
-  wants the TCP within 1 cm of the handle, the expert's TCP stays >= 2.6 cm away; coffee-button wants
-  it within 5 cm of the button site, which stays >= 12 cm from the TCP while pressing). There reach is
-  ``hand_to_obj <= radius``, the observation's hand-to-object distance that `with_hand_to_obj` adds
-  (expert minima: 2.1 cm and 8.1 cm; radii 5 cm and 10 cm).
+- reach: ``near_object``, except where that flag never fires, or not on every seed, for the scripted
+  expert (drawer-close wants the TCP within 1 cm of the handle, the expert's TCP stays >= 2.0 cm away;
+  coffee-button wants it within 5 cm of the button site, which stays >= 12 cm from the TCP while
+  pressing; faucet-open / -close want the TCP within 1 cm of the handle end, reached on 12 / 0 of 20
+  seeds). There reach is ``hand_to_obj <= radius``, the observation's hand-to-object distance that
+  `with_hand_to_obj` adds (expert minima, the largest over seeds: drawer-close 2.1 cm, coffee-button
+  8.1 cm, faucet-open 4.0 cm, faucet-close 3.7 cm; radii 5, 10, 6 and 6 cm).
 - interact: the object made 10% of the way to its target (``obj_to_target <= 0.9 x`` the first
-  step's), or for grasping tasks ``grasp_success``. Button and drawer tasks have no grasp, and
+  step's), or for grasping tasks ``grasp_success``. Button, drawer and faucet tasks have no grasp, and
   their ``grasp_success`` is a constant or "gripper open", so only progress counts there.
 - transport: ``obj_to_target <= 0.5 x`` the first step's.
 - complete: ``success``.
 
 Only tasks whose flags were checked against expert rollouts are listed; a new task needs a row.
+The scene tasks (drawer-open / -close, faucet-open / -close) were checked from the shared start
+(`scenes.py`), 20 seeds of 150 expert steps: every milestone held on every seed. From the half-open
+drawer, drawer-close's success (within 6.5 cm of the closed handle) comes before its transport
+(half the start's 10.3 cm), so its credit goes 0.5 -> 1.0 at success.
 """
 from __future__ import annotations
 
@@ -36,6 +42,8 @@ TASK_RULES: dict[str, tuple[float | None, bool]] = {
     "button-press-topdown": (None, False),
     "coffee-button": (0.10, False),
     "coffee-push": (None, True),
+    "faucet-open": (0.06, False),
+    "faucet-close": (0.06, False),
 }
 
 

@@ -1,8 +1,9 @@
 """Keyframe demonstrations and the training examples cut from them.
 
 A demo is a scripted-expert trajectory from a seeded reset (``episode_seed(seed, k)``, as the control
-demos), cut into 3-6 waypoints by `extract_waypoints`, then replayed from the same reset by the
-`WaypointController`. The featurizer's inputs are captured during that replay, at the reset and on
+demos; the scene's shared start for tasks in `scenes.SCENES`, so both tasks of a scene are shown
+from the same layouts), cut into 3-6 waypoints by `extract_waypoints`, then replayed from the same
+reset by the `WaypointController`. The featurizer's inputs are captured during that replay, at the reset and on
 arrival at each waypoint: those are the states a rollout queries the policy in (the controller
 arrives slower and up to its tolerance away from where the expert passed), so training and testing
 see the same distribution. A candidate whose expert or whose replay fails is skipped. Only those few
@@ -21,9 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from eval.control import episode_seed, reset_episode
+from eval.control import episode_seed
 from eval.control.demos import expert_episode
 
+from .scenes import reset
 from .waypoints import Waypoint, WaypointController, extract_waypoints
 
 HORIZON, TAIL_STEPS = 500, 10      # Meta-World's max_path_length; steps kept after the first success
@@ -41,13 +43,13 @@ class KeyframeDemo:
 def expert_trajectory(sim, env_seed: int, horizon: int = HORIZON) -> tuple[np.ndarray, np.ndarray] | None:
     """(observations [T, 39], actions [T, 4]) of the expert from the seeded reset, ending TAIL_STEPS
     after its first success; None if it does not succeed within `horizon`."""
-    episode = expert_episode(sim, env_seed, horizon, TAIL_STEPS)
+    episode = expert_episode(sim, env_seed, horizon, TAIL_STEPS, reset=reset)
     return None if episode is None else (episode.observations, episode.actions)
 
 
 def replay(sim, inputs, env_seed: int, waypoints: list[Waypoint], controller: WaypointController):
     """Drive the waypoints from the seeded reset: (inputs, proprio, success) at each arrival."""
-    obs = reset_episode(sim, env_seed)
+    obs = reset(sim, env_seed)
     inputs.begin()
     seen, proprio, success = [inputs(sim.env.data, obs)], [obs[:4]], False
     for wp in waypoints:

@@ -8,7 +8,8 @@ Per episode (drawn from its own generator, so a split is reproducible):
   0.8-1.2, and an ambient term of 0-0.25 is added.
 - an extra object: a box, cylinder or sphere of 3-6 cm with a random colour, standing on the front
   half of the table (the fixtures stand at the back and would hide it) at least 15 cm (in xy) from
-  the task's object and goal. It is drawn into the rendered scene only
+  the object and the goals of every task of the scene (so the two tasks of a shared scene get the
+  same draw, and the draw does not depend on which was asked). It is drawn into the rendered scene only
   (`SceneRenderer.extra`), not added to the model: Meta-World builds its models from fixed XML, and
   recompiling one would change body ids its reward code caches. A visual-only object is what the
   split tests anyway: whether the features ignore what the policy never saw.
@@ -64,16 +65,16 @@ class Distractor:
     extra: tuple[ExtraGeom, ...]   # visual-only objects
 
 
-def sample_distractor(model: mujoco.MjModel, obs: np.ndarray, rng: np.random.Generator) -> Distractor:
-    """One draw of the changes for an episode whose reset observation is `obs` (object at obs[4:7],
-    goal at obs[-3:])."""
+def sample_distractor(model: mujoco.MjModel, avoid: np.ndarray, rng: np.random.Generator) -> Distractor:
+    """One draw of the changes for an episode; the extra object keeps clear of the points `avoid`
+    ([K, >= 2], xy first: the object and the goals)."""
     mat = 0.5 * model.mat_rgba[:, :3] + 0.5 * rng.uniform(0, 1, (model.nmat, 3))
     scale = rng.uniform(0.4, 1.6, (model.nlight, 1)) * rng.uniform(0.8, 1.2, (model.nlight, 3))
     ambient = model.light_ambient + rng.uniform(0, 0.25, (model.nlight, 1))
     kind = SHAPES[rng.integers(len(SHAPES))]
     half = rng.uniform(0.03, 0.06)
     size = np.array([half, half, half]) if kind != mujoco.mjtGeom.mjGEOM_CYLINDER else np.array([half, half, 0])
-    avoid = np.stack([obs[4:6], obs[-3:-1]])
+    avoid = np.asarray(avoid, dtype=np.float64)[:, :2]
     for _ in range(100):
         xy = rng.uniform([TABLE_X[0], TABLE_Y[0]], [TABLE_X[1], TABLE_Y[1]])
         if np.linalg.norm(avoid - xy, axis=1).min() >= CLEARANCE:

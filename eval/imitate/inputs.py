@@ -11,6 +11,9 @@ positions of the task's object(s), its goal and the hand (Meta-World's obs[4:7],
 obs[:3]). It accepts the instruction and ignores it: the true goal already says what was asked, and
 pooling the one exact token with language-pathway tokens blurred it (10 demos a task, 2000 steps:
 train loss 0.08 against 0.001, mean held-out waypoint errors 13-33 mm against 3-12 mm without text).
+Its token is not pooled by a MAP either (``extractor = "mean"``, the identity on one token): a
+12-wide MAP squeezes the state through its RMSNorms, and with the 64-wide policy MLP that cost
+drawer-open most of its credit (8 demos a task, 800 steps, 3 seeds: 0.55 against 1.0).
 """
 from __future__ import annotations
 
@@ -34,6 +37,8 @@ class StateOracle:
     name, identity = "oracle", "oracle-state:v1"
     n_frames, embed_dim, n_heads = 1, 12, 4
     accepts_language, reads_state = True, True
+    reads_language = False      # takes the instruction, never looks at it
+    extractor = "mean"          # its one token is the state: pooling it is the identity
 
     def preprocess(self, x: torch.Tensor) -> torch.Tensor:
         return x.float()

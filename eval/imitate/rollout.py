@@ -1,17 +1,21 @@
 """One evaluation episode: query the policy at each keyframe, drive the hand to its waypoint, repeat up
-to `max_keyframes` times, then score the whole episode with partial credit.
+to `max_keyframes` times, then score the whole episode with partial credit, under the instructed
+task and under its scene partners (`which_task.py`).
 
 Features are computed live from the state the episode is in (`Inputs`), rounded to fp16 as the cached
 training features were, so the policy sees the same numbers a training example of that state would.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 
 from models import Encoded
 
-from .credit import partial_credit, with_hand_to_obj
+from .credit import partial_credit
 from .waypoints import Waypoint, WaypointController
+from .which_task import Scored, Shadow, credit_or_zero, which_task
 
 
 class LiveFeatures:
@@ -35,25 +39,15 @@ class LiveFeatures:
         return vis, self._text[instruction]
 
 
-class _HandToObj:
-    """The env with ``hand_to_obj`` added to each step's info (credit for some tasks needs it)."""
-
-    def __init__(self, env):
-        self.env = env
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward, terminated, truncated, with_hand_to_obj(info, obs)
-
-
 @torch.no_grad()
 def episode(sim, obs, policy, live: LiveFeatures, instruction: str, controller: WaypointController,
-            max_keyframes: int) -> dict:
+            max_keyframes: int, shadows: Sequence[Shadow] = ()) -> dict:
     """Run one episode from the reset observation `obs`: its credit, milestones, steps and waypoints
-    (each [x, y, z, gripper, steps the controller took to it])."""
+    (each [x, y, z, gripper, steps the controller took to it]), each partner's credit on the same
+    states (`shadows`, reset to the same start) and `which_task`."""
     policy.eval()
     live.inputs.begin()                      # the reset's render is this episode's first frame
-    env, infos, waypoints = _HandToObj(sim.env), [], []
+    env, infos, waypoints = Scored(sim.env, shadows), [], []
     for k in range(max_keyframes):
         vis, text = live(sim.env.data, obs, instruction)
         proprio = torch.as_tensor(obs[:4], dtype=torch.float32)[None]
@@ -65,5 +59,8 @@ def episode(sim, obs, policy, live: LiveFeatures, instruction: str, controller: 
         if len(infos) >= sim.env.max_path_length:
             break
     credit = partial_credit(infos, sim.task) if infos else None    # a policy that never moved scores 0
-    return {"credit": credit.score if credit else 0.0, "success": bool(credit and credit.reached["complete"]),
-            "reached": credit.reached if credit else {}, "steps": len(infos), "waypoints": waypoints}
+    others = {s.sim.task: credit_or_zero(s.infos, s.sim.task) for s in shadows}
+    score = credit.score if credit else 0.0
+    return {"credit": score, "success": bool(credit and credit.reached["complete"]),
+            "reached": credit.reached if credit else {}, "partner_credit": others,
+            "which_task": which_task(score, list(others.values())), "steps": len(infos), "waypoints": waypoints}

@@ -1,24 +1,33 @@
-"""Language-conditioned keyframe imitation: one waypoint policy for all tasks, trained on cached frozen
+"""Language-conditioned keyframe imitation: waypoint policies for all tasks, trained on cached frozen
 features of keyframe demos, evaluated in live rollouts with held-out instructions, on clean scenes
 and on a distractor split.
 
-Evaluation episode j of a task starts from the reset ``episode_seed(seed, EVAL_OFFSET + j)`` (demo
-candidates use k < EVAL_OFFSET, so no layout is shared) with held-out instruction j mod 5. The
-distractor split replays the same resets and instructions with the visuals of `sample_distractor`
-(drawn from (seed, the task's index in TASKS, j)), so the two splits differ only in what the camera
-sees.
+Demos, training examples and evaluation episodes are fixed by `cfg.seed`, so every run of every
+model meets the same episodes in the same order; `cfg.seeds` are the policy seeds (initialisation
+and minibatches), each trained on the one shared feature table. Evaluation episode j of a task
+starts from ``episode_seed(seed, EVAL_OFFSET + j)`` (demo candidates use k < EVAL_OFFSET, so no
+layout is shared; tasks of one scene share theirs, `scenes.py`) with held-out instruction j mod 5.
+The distractor split replays the same resets and instructions with the visuals of
+`sample_distractor`, drawn from (seed, the task's scene, j), so the two splits differ only in what
+the camera sees and the two tasks of a scene see the same distractors.
+
+`language_blind` is the language ablation: every instruction, in training and evaluation, is
+replaced by the empty string, both where the backbone takes language (V-Cond gets "") and in the
+language pathway of vision-only backbones; the tasks of a scene then look identical to the policy.
 """
 from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import asdict, dataclass, field
+import zlib
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import torch
 
-from eval.control import episode_seed, reset_episode
+from eval.control import episode_seed
 
+from .. import stats
 from ..features import features
 from ..featurizer import LanguagePathway
 from .data import Examples, examples, keyframe_demos
@@ -26,16 +35,19 @@ from .distractors import distracted, sample_distractor
 from .inputs import Inputs, open_sim
 from .policy import WaypointPolicy, waypoint_loss
 from .rollout import LiveFeatures, episode
-from .tasks import TASKS, load_instructions
+from .scenes import in_scene, partners, reset, scene_of
+from .tasks import DEFAULT_TASKS, load_instructions
 from .waypoints import MAX_COUNT, WaypointController
+from .which_task import Shadow
 
 EVAL_OFFSET = 1_000_000
 PREPROCESSING = "imitate-v1"
+METRICS = ("credit", "success", "which_task")    # per clean episode; credit and success also on distractors
 
 
 @dataclass
 class ImitateConfig:
-    tasks: tuple[str, ...] = TASKS
+    tasks: tuple[str, ...] = DEFAULT_TASKS
     demos_per_task: int = 25
     episodes: int = 25                 # per task and split
     steps: int = 4000                  # Adam steps
@@ -45,18 +57,21 @@ class ImitateConfig:
     max_keyframes: int = MAX_COUNT
     resolution: int = 224
     camera: str = "corner4"
-    seed: int = 0
-    hidden: int = 256
+    seed: int = 0                      # demos, examples, evaluation episodes, distractors
+    seeds: tuple[int, ...] = (0, 1, 2)   # policy seeds: initialisation and minibatches
+    hidden: int = 64                   # paper l.980: a 2-layer MLP with d = 64
     extractor: str = "map"
     max_width: int | None = None
     language: str = "minilm"           # the language pathway for backbones without language
+    language_blind: bool = False       # every instruction replaced by ""
+    phase: bool = False                # ablation: the keyframe index one-hot in the policy input
     distractors: bool = True
     controller: dict = field(default_factory=dict)   # WaypointController options
 
 
-def train(policy: WaypointPolicy, table, ex: Examples, cfg: ImitateConfig) -> list[float]:
-    """Adam on random minibatches of the cached features; the loss of every step."""
-    gen = torch.Generator().manual_seed(cfg.seed)
+def train(policy: WaypointPolicy, table, ex: Examples, cfg: ImitateConfig, seed: int) -> list[float]:
+    """Adam on random minibatches (drawn from `seed`) of the cached features; the loss of every step."""
+    gen = torch.Generator().manual_seed(seed)
     delta, gripper = policy.targets(ex.proprio, ex.xyz, ex.gripper)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     policy.train()
@@ -72,11 +87,28 @@ def train(policy: WaypointPolicy, table, ex: Examples, cfg: ImitateConfig) -> li
     return losses
 
 
+def extractor(featurizer, cfg: ImitateConfig) -> str:
+    """The featurizer's own pooling where it names one (the state oracle: none), else `cfg.extractor`."""
+    return getattr(featurizer, "extractor", cfg.extractor)
+
+
+def new_policy(featurizer, table, ex: Examples, cfg: ImitateConfig, seed: int) -> WaypointPolicy:
+    """A fresh policy sized for the table, initialised from `seed` (the global RNG left alone)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        policy = WaypointPolicy(table.dim, featurizer.n_heads, ex.gripper.tolist(), table.text_dim, cfg.hidden,
+                                extractor(featurizer, cfg), cfg.max_width, cfg.max_keyframes if cfg.phase else 0)
+    policy.set_statistics(ex.xyz - ex.proprio[:, :3])
+    return policy
+
+
 def build(featurizer, ex: Examples, cfg: ImitateConfig, pathway, cache, log):
-    """The cached feature table of the examples and a fresh policy sized for it."""
-    if featurizer.accepts_language:     # one (input, instruction) pair per example
-        n, index, texts = len(ex), range(len(ex)), None
-        load_item = lambda i: (ex.inputs[ex.item[i]], ex.text[i])  # noqa: E731
+    """The cached feature table of the examples."""
+    if featurizer.accepts_language:     # one item per distinct (input, instruction) pair
+        pairs = list(dict.fromkeys(zip(ex.item.tolist(), ex.text)))
+        row = {p: i for i, p in enumerate(pairs)}
+        n, index, texts = len(pairs), [row[p] for p in zip(ex.item.tolist(), ex.text)], None
+        load_item = lambda i: (ex.inputs[pairs[i][0]], pairs[i][1])  # noqa: E731
     else:                               # each input once; instructions through the pathway
         n, index, texts = len(ex.inputs), ex.item.tolist(), ex.text
         load_item = lambda i: (ex.inputs[i], None)  # noqa: E731
@@ -85,16 +117,7 @@ def build(featurizer, ex: Examples, cfg: ImitateConfig, pathway, cache, log):
                                 preprocessing=f"{PREPROCESSING}:{cfg.camera}:{cfg.resolution}")   # pairs: in the digest
     log(f"imitate: {len(ex)} examples, features {tuple(table.tokens.shape)} "
         f"({'cached' if hit else 'computed'}: {path})")
-    torch.manual_seed(cfg.seed)
-    policy = WaypointPolicy(table.dim, featurizer.n_heads, cfg.max_keyframes, ex.gripper.tolist(),
-                            table.text_dim, cfg.hidden, cfg.extractor, cfg.max_width)
-    policy.set_statistics(ex.proprio, ex.xyz - ex.proprio[:, :3])
-    return table, policy, path, hit
-
-
-def _summary(episodes: list[dict]) -> dict:
-    return {"credit": float(np.mean([e["credit"] for e in episodes])),
-            "success": float(np.mean([e["success"] for e in episodes]))}
+    return table, path, hit
 
 
 def collect(featurizer, controller: WaypointController, cfg: ImitateConfig) -> tuple[list, dict[str, int]]:
@@ -111,32 +134,93 @@ def collect(featurizer, controller: WaypointController, cfg: ImitateConfig) -> t
     return demos, skipped
 
 
-def evaluate(featurizer, policy, pathway, task: str, heldout: tuple[str, ...], controller: WaypointController,
+def _scene_key(task: str) -> int:
+    """The distractor stream of a task's scene (a task in no scene is its own)."""
+    return zlib.crc32((scene_of(task) if in_scene(task) else task).encode())
+
+
+def _avoid(sims, observations) -> np.ndarray:
+    """Every scene task's object and goal, in the scene's order: where the extra object must not stand."""
+    return np.array([p for sim, obs in zip(sims, observations) for p in (obs[4:7], sim.env._target_pos)])
+
+
+def evaluate(featurizer, policies, pathway, task: str, heldout: tuple[str, ...], controller: WaypointController,
              cfg: ImitateConfig, log) -> dict[str, list[dict]]:
-    """`cfg.episodes` episodes of `task` per split: split -> per-episode results."""
+    """`cfg.episodes` episodes of `task` per split, each run by every policy: split -> per-episode
+    {"env_seed", "instruction", "given" (what the policy was told), "runs": one result per policy}."""
     splits = ("clean", "distractor") if cfg.distractors else ("clean",)
     out = {s: [] for s in splits}
-    sim = open_sim(task, cfg.resolution)
+    others = partners(task) if in_scene(task) else ()
+    scene = sorted((task, *others))
+    sims = {t: open_sim(t, cfg.resolution) for t in scene}
+    sim = sims[task]
     try:
         live = LiveFeatures(featurizer, Inputs(featurizer, sim.renderer, cfg.camera, cfg.resolution), pathway)
         for j in range(cfg.episodes):
             env_seed, instruction = episode_seed(cfg.seed, EVAL_OFFSET + j), heldout[j % len(heldout)]
-            rng = np.random.default_rng([cfg.seed, TASKS.index(task), j])
+            given = "" if cfg.language_blind else instruction
+            rng = np.random.default_rng([cfg.seed, _scene_key(task), j])
+            avoid = _avoid([sims[t] for t in scene], [reset(sims[t], env_seed) for t in scene])
             for split in splits:
-                obs = reset_episode(sim, env_seed)
-                changes = sample_distractor(sim.env.model, obs, rng) if split == "distractor" else None
-                with distracted(sim.env.model, sim.renderer, changes) if changes else contextlib.nullcontext():
-                    e = episode(sim, obs, policy, live, instruction, controller, cfg.max_keyframes)
-                out[split].append({"env_seed": env_seed, "instruction": instruction, **e})
+                changes = sample_distractor(sim.env.model, avoid, rng) if split == "distractor" else None
+                runs = []
+                for policy in policies:
+                    obs = reset(sim, env_seed)
+                    shadows = [Shadow(sims[t]) for t in others]
+                    for s in shadows:
+                        reset(s.sim, env_seed)
+                    with distracted(sim.env.model, sim.renderer, changes) if changes else contextlib.nullcontext():
+                        runs.append(episode(sim, obs, policy, live, given, controller, cfg.max_keyframes, shadows))
+                out[split].append({"env_seed": env_seed, "instruction": instruction, "given": given, "runs": runs})
     finally:
-        sim.close()
-    log(f"  {task}: " + ", ".join(f"{s} credit {_summary(v)['credit']:.2f} success {_summary(v)['success']:.2f}"
+        for s in sims.values():
+            s.close()
+    log(f"  {task}: " + ", ".join(f"{s} " + " ".join(f"{m} {_mean(_values(v, m))}" for m in METRICS)
                                   for s, v in out.items()))
     return out
 
 
+def _values(episodes: list[dict], metric: str) -> np.ndarray:
+    """[policies, episodes] of one metric (None -> NaN)."""
+    return np.array([[np.nan if r[metric] is None else float(r[metric]) for r in e["runs"]] for e in episodes],
+                    dtype=np.float64).T
+
+
+def _mean(v: np.ndarray) -> float | None:
+    return None if np.isnan(v).all() else round(float(np.nanmean(v)), 4)
+
+
+def items(per_task: dict, tasks: tuple[str, ...]) -> dict:
+    """Per-episode values for paired comparisons: groups "<task>/<episode>", in the same order in
+    every run, and per metric [[value per group] per policy seed] (None where not defined)."""
+    groups = [f"{t}/{j}" for t in tasks for j in range(len(per_task[t]["clean"]))]
+    names = [(m, "clean", m) for m in METRICS]
+    if "distractor" in per_task[tasks[0]]:
+        names += [(f"distractor_{m}", "distractor", m) for m in ("credit", "success")]
+    metrics = {}
+    for name, split, m in names:
+        v = np.concatenate([_values(per_task[t][split], m) for t in tasks], axis=1)
+        metrics[name] = {"values": [[None if np.isnan(x) else float(x) for x in row] for row in v]}
+    return {"groups": groups, "metrics": metrics}
+
+
+def headline(got: dict) -> dict:
+    """{metric: {"mean", "ci95", "n"}} over policy seeds x episodes (eval.stats.summarize_values)."""
+    return {name: stats.summarize_values(np.array(m["values"], dtype=np.float64))
+            for name, m in got["metrics"].items()}
+
+
+def language_mode(featurizer, pathway, cfg: ImitateConfig) -> str:
+    """"none" if nothing reads the instruction, else "blind" (the ablation) or "instruction"."""
+    if pathway is None and not getattr(featurizer, "reads_language", featurizer.accepts_language):
+        return "none"
+    return "blind" if cfg.language_blind else "instruction"
+
+
 def run(featurizer, cfg: ImitateConfig | None = None, cache=None, log=print) -> dict:
     cfg = cfg or ImitateConfig()
+    if not cfg.seeds:
+        raise ValueError("seeds: need at least one policy seed")
     t0 = time.perf_counter()
     texts = load_instructions(cfg.tasks)
     controller = WaypointController(**cfg.controller)
@@ -144,23 +228,34 @@ def run(featurizer, cfg: ImitateConfig | None = None, cache=None, log=print) -> 
     demos, skipped = collect(featurizer, controller, cfg)
     ex = examples(demos, {t: texts[t].train for t in cfg.tasks}, cfg.max_keyframes, cfg.per_query,
                   np.random.default_rng(cfg.seed))
+    if cfg.language_blind:
+        ex = replace(ex, text=[""] * len(ex))
     t_demos = time.perf_counter()
-    table, policy, path, hit = build(featurizer, ex, cfg, pathway, cache, log)
+    table, path, hit = build(featurizer, ex, cfg, pathway, cache, log)
     t_feat = time.perf_counter()
-    losses = train(policy, table, ex, cfg)
+    policies, losses = [], []
+    for seed in cfg.seeds:
+        policies.append(new_policy(featurizer, table, ex, cfg, seed))
+        losses.append(train(policies[-1], table, ex, cfg, seed))
+        log(f"  seed {seed}, {cfg.steps} steps: loss {np.mean(losses[-1][:50]):.4f} -> {np.mean(losses[-1][-50:]):.4f}")
     t_train = time.perf_counter()
-    log(f"  {cfg.steps} steps: loss {np.mean(losses[:50]):.4f} -> {np.mean(losses[-50:]):.4f}")
-    per_task = {task: evaluate(featurizer, policy, pathway, task, texts[task].heldout, controller, cfg, log)
+    per_task = {task: evaluate(featurizer, policies, pathway, task, texts[task].heldout, controller, cfg, log)
                 for task in cfg.tasks}
     t_end = time.perf_counter()
-    summary = {s: {t: _summary(per_task[t][s]) for t in cfg.tasks} for s in per_task[cfg.tasks[0]]}
+    got = items(per_task, cfg.tasks)
+    metrics = headline(got)
+    log(f"imitate {featurizer.name}: " + ", ".join(f"{k} {v['mean']} {v['ci95']}" for k, v in metrics.items()))
     return {
-        "task": "imitate", "model": featurizer.name, "featurizer": featurizer.identity,
-        "summary": {s: {"mean": {k: float(np.mean([v[k] for v in by.values()])) for k in ("credit", "success")},
-                        "per_task": by} for s, by in summary.items()},
-        "episodes": per_task,
-        "train": {"examples": len(ex), "inputs": len(ex.inputs), "loss_first50": float(np.mean(losses[:50])),
-                  "loss_last50": float(np.mean(losses[-50:])), "loss_every_100": losses[::100]},
+        "task": "imitate", "model": featurizer.name, "featurizer": featurizer.identity, "metrics": metrics,
+        "language": language_mode(featurizer, pathway, cfg),
+        "blind_model": featurizer.name if cfg.language_blind else None, "extractor": extractor(featurizer, cfg),
+        "interval": stats.METHOD,
+        "per_task": {t: {s: {m: _mean(_values(v, m)) for m in METRICS} for s, v in per_task[t].items()}
+                     for t in cfg.tasks},
+        "episodes": per_task, "items": got,
+        "train": [{"seed": s, "examples": len(ex), "inputs": len(ex.inputs), "loss_first50": float(np.mean(l[:50])),
+                   "loss_last50": float(np.mean(l[-50:])), "loss_every_100": l[::100]}
+                  for s, l in zip(cfg.seeds, losses)],
         "demos": {"per_task": cfg.demos_per_task, "skipped_candidates": skipped,
                   "waypoints": {t: [len(d.waypoints) for d in demos if d.task == t] for t in cfg.tasks}},
         "language_pathway": None if pathway is None else pathway.identity,

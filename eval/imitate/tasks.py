@@ -1,17 +1,19 @@
-"""The five language-conditioned imitation tasks and their instructions (``instructions/<task>.json``).
+"""The language-conditioned imitation tasks and their instructions (``instructions/<task>.json``).
 
-Why these five (all on Meta-World's one Sawyer table, experts 100% successful):
-- Two pairs share an object, so the instruction must pick the verb or the part: drawer-open /
-  drawer-close act on the same drawer model, coffee-button / coffee-push on the same coffee machine
-  and mug. button-press-topdown adds a second button, so "press the button" alone is ambiguous
-  against coffee-button: the instructions name the object.
-- Every goal is fixed by visible fixtures (drawer body, machine, button box). The renderer hides goal
-  sites, so tasks with an invisible random goal (reach, push, pick-place) could not be solved from
-  pixels.
-- One grasping task (coffee-push: the expert closes the gripper on the mug) and four without, so
-  keyframes include a gripper change and the credit rules cover both kinds.
-Each task has 25 hand-written instructions of varied wording: 20 for training, 5 held out for
-testing generalisation to new phrasings.
+`DEFAULT_TASKS`, the two shared scenes of `scenes.py`: drawer-open / drawer-close start from one
+half-open drawer, faucet-open / faucet-close from one faucet, so the first frame does not say which
+task is asked and only the instruction does (the paper's tasks share one desk, paper l.412). Their
+experts succeed from the shared starts on 20 of 20 seeds, and every goal is fixed by a visible
+fixture (the renderer hides goal sites, so tasks with an invisible random goal could not be solved
+from pixels). Four tasks, not more, for CPU cost: every episode renders and encodes a frame per
+keyframe.
+
+`TASKS` adds three earlier, single-task scenes (each task has its own start, so its first frame
+names it): button-press-topdown, coffee-button, coffee-push (the one grasping task; the expert
+closes the gripper on the mug). They still run with ``--tasks``.
+
+Each task has 25 hand-written instructions of varied wording whose verbs tell the pair apart (open /
+close, on / off): 20 for training, 5 held out for testing generalisation to new phrasings.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-TASKS = ("drawer-open", "drawer-close", "button-press-topdown", "coffee-button", "coffee-push")
+DEFAULT_TASKS = ("drawer-open", "drawer-close", "faucet-open", "faucet-close")
+TASKS = (*DEFAULT_TASKS, "button-press-topdown", "coffee-button", "coffee-push")
 INSTRUCTIONS_DIR = Path(__file__).with_name("instructions")
 
 

@@ -2,12 +2,16 @@
 
 Zero-shot intent scoring. `--model` (repeatable, or a comma list) is a checkpoint that has a
 vision-language score (V-Gen, R-R3M: a name in the model cache or a folder such as
-runs/v-gen/export), `oracle` (ground-truth progress), `random` (noise) or `random-<preset>` (an
-untrained tiny network, e.g. random-v-gen). By default it scores held-out Meta-World expert episodes
-and reports the mean Spearman correlation of the true utterance's score with task progress and how
-often the true utterance outscores the other tasks' at the last frame. `--videos DIR` scores a folder
-of real videos instead (<name>.mp4|.webm + <name>.txt, one utterance a line, the true one first):
-curves and end-of-video wins only. Writes <out>/metrics.json, <out>/details.json and <out>/plots/*.png.
+runs/v-gen/export), `oracle` (ground-truth progress), `random` (noise), `time` (the frame index for
+every utterance: progress without the instruction) or `random-<preset>` (an untrained tiny network,
+e.g. random-v-gen). By default it scores held-out Meta-World expert episodes of the shared-scene
+tasks (eval/imitate/scenes.py: each pair starts from one state), the true instruction against its
+same-scene partner's, and reports per scorer, over episodes with 95% intervals: the Spearman
+correlation of the true utterance's score with progress, its contrast (the same for the true score
+minus the distractors' mean) and how often the true utterance ends strictly on top. `--videos DIR`
+scores a folder of real videos instead (<name>.mp4|.webm + <name>.txt, one utterance a line, the
+true one first): curves and end-of-video wins only; a damaged or truncated video is an error.
+Writes <out>/metrics.json, <out>/items.json, <out>/details.json and <out>/plots/scores-<scorer>.png.
 `--profile sample` is the small setting for a CPU (about a minute); options given override it.
 """
 from __future__ import annotations
@@ -22,12 +26,12 @@ from time import perf_counter
 import torch
 
 from eval.images import DataError
-from eval.imitate.tasks import TASKS
+from eval.imitate.scenes import SCENES
 
 
 @dataclass
 class IntentConfig:
-    tasks: tuple[str, ...] = TASKS    # the imitation tasks: each has held-out instructions
+    tasks: tuple[str, ...] = tuple(t for pair in SCENES.values() for t in pair)   # the shared-scene tasks
     episodes: int = 10            # per task: 50 held-out episodes, as R3M's evaluation
     seed: int = 0
     resolution: int = 224
@@ -38,7 +42,7 @@ class IntentConfig:
     plots: int = 6
 
 
-PROFILES = {"paper": {}, "sample": {"episodes": 4, "resolution": 128, "stride": 8}}
+PROFILES = {"paper": {}, "sample": {"episodes": 8, "resolution": 128, "stride": 4}}
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -3,15 +3,22 @@
 An episode is frame 0 (the state right after reset) and then the state after every `stride`-th env
 step, ending on the last state; each frame carries Meta-World's info for that state (frame 0's from
 ``env.evaluate_state``, the rest from the step that led there), so progress is that of what is seen.
-Layouts come from a seed stream of their own (``INTENT_STREAM``), disjoint from the control demos'
-``episode_seed(seed, k)`` and the pretraining clips'; runs stop ``tail`` steps after the first
-success, and failed expert runs are skipped.
+Tasks come in shared scenes (`eval.imitate.scenes`: drawer-open / drawer-close from one half-open
+drawer, ...), and every episode starts from its scene's shared state (`reset_shared`), so for one env
+seed the first frames of a scene's tasks are bit-identical: only what happens next says which task
+it is. Layouts come from a seed stream of their own (``INTENT_STREAM``), disjoint from the control
+demos' ``episode_seed(seed, k)`` and the pretraining clips'; runs stop ``tail`` steps after the
+first success, and failed expert runs are skipped (so episode k of two partners shares its env seed
+unless an expert failed before it; the scenes' experts did not fail in 20 of 20 seeds).
 
-Utterances: one per evaluated task, so the true one (this task's) competes with every other task's
-as distractors. ``"heldout"`` takes the imitation tasks' held-out instructions (never seen in
-training), ``"caption"`` the Sth-Sth-style captions of the pretraining sample; episode k uses the
-k-th of each list (cycling). Rendered episodes are cached as one ``.npz`` per task, keyed by every
-parameter that changes them, written atomically; the same parameters give the same arrays.
+Utterances: one per task of the episode's scene, in the scene's order, so the true one competes with
+its same-scene partners' ("open the drawer" vs "close the drawer"), which name the same objects and
+fit the same first frame. Other scenes' utterances are left out: the first frame already rules them
+out, so beating them measures scene recognition, not intent. ``"heldout"`` takes the imitation
+tasks' held-out instructions (never seen in training), ``"caption"`` the Sth-Sth-style captions of
+the pretraining sample; episode k uses the k-th of each list (cycling). Rendered episodes are
+cached as one ``.npz`` per task, keyed by every parameter that changes them, written atomically;
+the same parameters give the same arrays.
 """
 from __future__ import annotations
 
@@ -25,15 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.control.demos import HORIZON, INFO_KEYS, reset_episode
+from eval.control.demos import HORIZON, INFO_KEYS
 from eval.features import cache_root
+from eval.imitate.scenes import SCENES, reset_shared, scene_of
 from pipeline.io import atomic_output
 
 from .metrics import task_progress
 
 INTENT_STREAM = 0x1A7E27    # SeedSequence tag leading every intent seed: [INTENT_STREAM, seed, k]
 TAIL_STEPS = 10
-FORMAT = 1                  # bump when the cached arrays would change
+FORMAT = 2                  # bump when the cached arrays would change (2: shared-scene starts)
 
 
 @dataclass
@@ -82,13 +90,14 @@ def load_episodes(tasks: tuple[str, ...], n: int, seed: int = 0, resolution: int
                   tail: int = TAIL_STEPS, cache: str | os.PathLike | None = None) -> list[Episode]:
     """n episodes of each task (task-major order), rendered or read from the cache."""
     tasks = tuple(tasks)
-    if len(set(tasks)) < 2:
-        raise ValueError("need >= 2 distinct tasks: the other tasks' utterances are the distractors")
+    if not tasks or len(set(tasks)) < len(tasks):
+        raise ValueError(f"tasks: need distinct task names, got {tasks}")
     if n < 1 or stride < 1:
-        raise ValueError("need n >= 1 episodes and stride >= 1")
-    pool = utterance_pool(tasks, utterances)
+        raise ValueError(f"need n >= 1 episodes and stride >= 1, got n={n}, stride={stride}")
+    candidates = {task: SCENES[scene_of(task)] for task in tasks}
+    pool = utterance_pool(tuple(dict.fromkeys(t for c in candidates.values() for t in c)), utterances)
     out = []
-    for position, task in enumerate(tasks):
+    for task in tasks:
         params = dict(format=FORMAT, task=task, n=n, seed=seed, resolution=resolution, stride=stride,
                       camera=camera, horizon=horizon, tail=tail, metaworld=version("metaworld"),
                       mujoco=version("mujoco"))
@@ -97,8 +106,9 @@ def load_episodes(tasks: tuple[str, ...], n: int, seed: int = 0, resolution: int
         if not path.is_file():
             _write(path, _render_task(task, n, seed, resolution, stride, camera, horizon, tail))
         for k, (frames, steps, infos, env_seed) in enumerate(_read(path)):
-            said = [pool[t][k % len(pool[t])] for t in tasks]
-            out.append(Episode(f"{task}-{k}", frames, said, position, k, task, infos, steps, env_seed))
+            said = [pool[t][k % len(pool[t])] for t in candidates[task]]
+            out.append(Episode(f"{task}-{k}", frames, said, candidates[task].index(task), k, task, infos,
+                               steps, env_seed))
     return out
 
 
@@ -120,7 +130,7 @@ def _render_task(task, n, seed, resolution, stride, camera, horizon, tail) -> li
 
 
 def _rollout(sim, env_seed: int, resolution: int, stride: int, camera: str, horizon: int, tail: int):
-    obs = reset_episode(sim, env_seed)
+    obs = reset_shared(sim, env_seed)
     _, info = sim.env.evaluate_state(obs, np.zeros(4, dtype=np.float32))
     frames, steps, infos = [], [], []
 

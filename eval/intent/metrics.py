@@ -1,12 +1,17 @@
-"""Numbers for zero-shot intent scoring, which the paper shows only as plots.
+"""Numbers for zero-shot intent scoring, which the paper shows only as plots (paper l.432-438).
 
 For a video of a task being done, a scorer gives each frame t a score for an utterance (V-Gen:
-the mean log-likelihood of the utterance given frames 0 and t). Two checks of the proxy:
+the mean log-likelihood of the utterance given frames 0 and t). Per episode:
 
 - `spearman`: does the true utterance's score curve rise with task progress? Rank correlation, so
-  any monotone rescaling of the score (log-likelihood vs reward) gives the same number.
+  any monotone rescaling of the score (log-likelihood vs reward) gives the same number. It does not
+  need the instruction: a clock (`scorers.TimeScorer`) gets ~0.9, since experts progress over time.
+- `contrast`: does the true utterance rise *relative to the distractors* as progress is made?
+  Spearman of d(t) = true(t) - mean over distractors(t) with progress. Whatever lifts every
+  utterance alike (time, a changing image) cancels in d, so only what the instruction adds is left:
+  the clock gets exactly 0, the oracle 1.
 - `true_utterance_win_rate`: at the end of the video, does the true utterance outscore every
-  distractor (utterances of other tasks)?
+  distractor?
 
 `task_progress` is the ground truth, from Meta-World's per-step info.
 """
@@ -45,20 +50,38 @@ def average_ranks(x: Sequence[float]) -> np.ndarray:
 def spearman(scores: Sequence[float], progress: Sequence[float]) -> float:
     """Spearman's rho of a score curve against progress, over the frames of one episode.
 
-    NaN when either side is constant or has fewer than 2 frames: there is no ordering to correlate,
-    and 0 would read as a measured "no relation". Average over episodes with `np.nanmean` and report
-    how many were NaN.
+    A constant score is 0: the scorer was shown the video and did not move, a measured failure to
+    track (counting it as missing would flatter a scorer that is flat on the hard episodes). A
+    constant progress (or < 2 frames) is NaN: the ground truth has no ordering to correlate with;
+    summaries leave such episodes out and say how many they counted.
     """
     s, p = np.asarray(scores, dtype=np.float64), np.asarray(progress, dtype=np.float64)
     if s.shape != p.shape or s.ndim != 1:
         raise ValueError(f"need two 1-D curves of equal length, got {s.shape} and {p.shape}")
     if not (np.isfinite(s).all() and np.isfinite(p).all()):
         raise ValueError("curves must be finite")
-    if len(s) < 2 or np.ptp(s) == 0 or np.ptp(p) == 0:
+    if len(s) < 2 or np.ptp(p) == 0:
         return float("nan")
+    if np.ptp(s) == 0:
+        return 0.0
     rs, rp = average_ranks(s), average_ranks(p)
     rs, rp = rs - rs.mean(), rp - rp.mean()
     return float(rs @ rp / np.sqrt((rs @ rs) * (rp @ rp)))
+
+
+def contrast(curves, true_index: int, distractors: Sequence[int], progress: Sequence[float]) -> float:
+    """Spearman of d(t) = true(t) - mean(distractors(t)) with progress; `curves` is [T, U].
+
+    d is the mean of the pairwise differences, so utterances with identical scores give d = 0
+    exactly (no rounding residue to rank) and the contrast is 0, never NaN (see `spearman`).
+    """
+    c = np.asarray(curves, dtype=np.float64)
+    others = list(distractors)
+    if c.ndim != 2 or not others or true_index in others or \
+            not all(0 <= j < c.shape[1] for j in [true_index, *others]):
+        raise ValueError(f"contrast: need [T, U] curves, true_index and >= 1 distractor index other than it, "
+                         f"all in range; got {c.shape}, {true_index}, {others}")
+    return spearman((c[:, [true_index]] - c[:, others]).mean(axis=1), progress)
 
 
 def true_utterance_win_rate(final_scores: Sequence[Sequence[float]], true_index: Sequence[int]) -> float:

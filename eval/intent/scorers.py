@@ -9,7 +9,11 @@ the oracle (learned scorers never see it). Adapters:
 - anything else with a vision-language score: `PairScorer(name, fn)` with
   ``fn(pairs [B, 2, 3, H, W], utterances) -> [B, U]``;
 - baselines: `OracleScorer` (ground-truth progress, to check the metric code), `RandomScorer`
-  (i.i.d. noise: chance) and ``random-<preset>`` (a randomly initialised tiny network).
+  (i.i.d. noise: chance), `TimeScorer` (the frame index for every utterance: tracks progress with
+  no instruction information, the floor `spearman` must beat and `contrast` sees as 0) and
+  ``random-<preset>`` (a randomly initialised tiny network).
+
+Each scorer names the `unit` of its scores, the y axis of its figure.
 """
 from __future__ import annotations
 
@@ -44,8 +48,8 @@ class PairScorer:
     `preprocess` maps uint8 [B, 3, H, W] to the model's input (left out, `fn` gets uint8)."""
 
     def __init__(self, name: str, fn: Callable, preprocess: Callable | None = None, batch_size: int = 16,
-                 device: str | torch.device = "cpu"):
-        self.name, self.fn, self.preprocess = name, fn, preprocess
+                 device: str | torch.device = "cpu", unit: str = "score"):
+        self.name, self.fn, self.preprocess, self.unit = name, fn, preprocess, unit
         self.batch_size, self.device = batch_size, device
 
     @torch.no_grad()
@@ -61,6 +65,7 @@ class PairScorer:
 
 class R3MScorer:
     """R-R3M's language reward ``reward(z_0, z_t, caption)``, the same numbers as `R3M.score`."""
+    unit = "reward"
 
     def __init__(self, name: str, model, preprocess: Callable, batch_size: int = 64,
                  device: str | torch.device = "cpu"):
@@ -79,8 +84,9 @@ class R3MScorer:
 
 class OracleScorer:
     """Ground truth as a score: the true utterance scores the episode's progress, the others 0 (their
-    tasks did not happen). Spearman is 1 and the true utterance wins wherever progress was made."""
-    name = "oracle"
+    tasks did not happen). Spearman and contrast are 1 and the true utterance wins wherever progress
+    was made."""
+    name, unit = "oracle", "progress (ground truth)"
 
     def score(self, frames, utterances: Sequence[str], truth=None) -> np.ndarray:
         if truth is None:
@@ -93,6 +99,7 @@ class OracleScorer:
 
 class RandomScorer:
     """I.i.d. normal scores, a seeded stream in call order: Spearman ~0, win rate ~1/U."""
+    unit = "noise (standard normal)"
 
     def __init__(self, seed: int = 0):
         self.name, self.rng = "random", np.random.default_rng(seed)
@@ -101,11 +108,20 @@ class RandomScorer:
         return self.rng.normal(size=(len(frames), len(utterances)))
 
 
+class TimeScorer:
+    """Every utterance scores the frame index: high Spearman (experts progress as time passes), no
+    instruction information (contrast exactly 0, the true utterance never wins: all tie)."""
+    name, unit = "time", "frame index"
+
+    def score(self, frames, utterances: Sequence[str], truth=None) -> np.ndarray:
+        return np.repeat(np.arange(len(frames), dtype=np.float64)[:, None], len(utterances), axis=1)
+
+
 def adapt(model, preprocess: Callable, name: str, device: str | torch.device = "cpu"):
     """The scorer for a network from `models/`; an error for one without a vision-language score."""
     cfg = model.cfg
     if cfg.arch == "voltron" and model.generates:
-        return PairScorer(name, model.score, preprocess, device=device)
+        return PairScorer(name, model.score, preprocess, device=device, unit="log-likelihood (nats per token)")
     if cfg.arch.startswith("r3m"):
         return R3MScorer(name, model, preprocess, device=device)
     kind = f"{cfg.arch}, frames={cfg.frames}, alpha={cfg.alpha}" if cfg.arch == "voltron" else cfg.arch
@@ -115,10 +131,12 @@ def adapt(model, preprocess: Callable, name: str, device: str | torch.device = "
 
 
 def load_scorer(name_or_path: str, seed: int = 0, device: str | torch.device = "cpu"):
-    """"oracle", "random", "random-<preset>" (e.g. random-v-gen) or anything `models.load` takes."""
+    """"oracle", "random", "time", "random-<preset>" (e.g. random-v-gen) or anything `models.load` takes."""
     name = str(name_or_path)
     if name == "oracle":
         return OracleScorer()
+    if name == "time":
+        return TimeScorer()
     if name == "random":
         return RandomScorer(seed)
     if name.startswith("random-") and not Path(name).exists():

@@ -1,9 +1,18 @@
-"""Zero-shot intent scoring of episodes by several scorers: curves, the two numbers, the figures.
+"""Zero-shot intent scoring of episodes by several scorers: curves, three numbers, one figure each.
 
-Per episode and scorer: the [T, U] score curves, Spearman's rho of the true utterance's curve with
-task progress (rendered episodes only) and whether the true utterance ends strictly on top. Per
-scorer: their means, overall and per task, next to the chance win rate (1/U) and the seconds it
-took. `write_results` puts the flat headline in ``metrics.json`` and everything in ``details.json``.
+Per episode and scorer: the [T, U] score curves and (see metrics.py) `spearman` of the true
+utterance with progress, `contrast` (true minus the mean of the distractors, with progress) and
+`win_rate` (1 if the true utterance ends strictly on top, else 0). The distractors are every
+candidate but the true one (episodes.py: the same-scene partners' instructions). spearman and
+contrast need progress, so real videos get only win_rate; an episode with constant progress has
+neither (NaN) and is not counted.
+
+Per scorer each number is summarised over episodes as {"mean", "ci95", "n"}: the mean over episodes
+with a percentile bootstrap interval resampling episodes (`eval.stats.summarize_values`, one "seed"),
+n the episodes it counted. `write_results` writes metrics.json = {scorer: {metric: summary}},
+items.json = {scorer: {"groups": episode names, "metrics": {metric: {"values": [[per episode]]}}}}
+(None where undefined) for paired comparisons between scorers over the same episodes, and
+details.json with everything; seconds go to timings.json.
 """
 from __future__ import annotations
 
@@ -15,17 +24,21 @@ from time import perf_counter
 
 import numpy as np
 
-from .. import results
+from .. import results, stats
 from .episodes import Episode
-from .metrics import spearman, true_utterance_win_rate
+from .metrics import contrast, spearman, true_utterance_win_rate
 from .plots import Panel, plot_score_curves
+
+METRICS = ("spearman", "win_rate", "contrast")
+INTERVAL = (f"percentile bootstrap ({stats.REPLICATES} replicates) over episodes "
+            "(eval.stats.summarize_values); n = episodes counted")
 
 
 def evaluate(scorers: Sequence, episodes: Sequence[Episode], plots: Path | None = None,
              plot_count: int = 6) -> dict:
     """Score every episode with every scorer; figures for `plot_count` episodes (one per task first)."""
     labels = _labels([s.name for s in scorers])
-    result = {"episodes": [_describe(ep) for ep in episodes], "models": {}}
+    result = {"episodes": [_describe(ep) for ep in episodes], "interval": INTERVAL, "models": {}}
     curves_by = {}
     for label, scorer in zip(labels, scorers):
         start = perf_counter()
@@ -36,9 +49,12 @@ def evaluate(scorers: Sequence, episodes: Sequence[Episode], plots: Path | None 
                 raise ValueError(f"{label} gave non-finite scores on {ep.name}")
             curves.append(c)
         rows = [_row(ep, c) for ep, c in zip(episodes, curves)]
-        result["models"][label] = {**_summary(rows), "seconds": round(perf_counter() - start, 3),
-                                   "per_task": _per_task(rows, episodes), "episodes": rows}
-        curves_by[label] = curves
+        ranked = [1 / len(ep.utterances) for ep in episodes if len(ep.utterances) >= 2]
+        result["models"][label] = {
+            "unit": scorer.unit, "metrics": _summary(rows), "per_task": _per_task(rows, episodes),
+            "chance_win_rate": float(np.mean(ranked)) if ranked else None,
+            "seconds": round(perf_counter() - start, 3), "episodes": rows}
+        curves_by[label] = (scorer.unit, curves)
     if plots is not None and episodes and plot_count > 0:
         result["plots"] = [str(p) for p in figures(plots, episodes, curves_by, plot_count)]
     return result
@@ -49,7 +65,7 @@ def _labels(names: list[str]) -> list[str]:
 
 
 def _num(x: float) -> float | None:
-    return None if x is None or math.isnan(x) else float(x)
+    return None if math.isnan(x) else float(x)
 
 
 def _describe(ep: Episode) -> dict:
@@ -61,23 +77,26 @@ def _describe(ep: Episode) -> dict:
 
 
 def _row(ep: Episode, curves: np.ndarray) -> dict:
+    """One episode's curves and numbers; None where a number is undefined for it."""
+    t, ranked = ep.true_index, len(ep.utterances) >= 2
+    progress = ep.progress
     row = {"name": ep.name, "curves": curves.T.tolist(), "final_scores": curves[-1].tolist(),
-           "utterances": len(ep.utterances)}
-    if len(ep.utterances) >= 2:
-        row["true_wins"] = true_utterance_win_rate(curves[-1:], [ep.true_index]) == 1.0
-    if ep.infos is not None:
-        row["spearman"] = _num(spearman(curves[:, ep.true_index], ep.progress))
+           "utterances": len(ep.utterances), "spearman": None, "contrast": None,
+           "win_rate": true_utterance_win_rate(curves[-1:], [t]) if ranked else None}
+    if progress is not None:
+        row["spearman"] = _num(spearman(curves[:, t], progress))
+        if ranked:
+            row["contrast"] = _num(contrast(curves, t, [j for j in range(len(ep.utterances)) if j != t], progress))
     return row
 
 
+def _summarize(values: list[float | None]) -> dict:
+    v = np.array([[np.nan if x is None else x for x in values]], dtype=np.float64)
+    return {**stats.summarize_values(v), "n": int(np.isfinite(v).sum())}   # n: episodes, not seeds
+
+
 def _summary(rows: list[dict]) -> dict:
-    rhos = [r["spearman"] for r in rows if "spearman" in r]
-    ranked = [r for r in rows if "true_wins" in r]
-    defined = [x for x in rhos if x is not None]
-    return {"spearman": float(np.mean(defined)) if defined else None,
-            "spearman_undefined": len(rhos) - len(defined),
-            "win_rate": float(np.mean([r["true_wins"] for r in ranked])) if ranked else None,
-            "chance_win_rate": float(np.mean([1 / r["utterances"] for r in ranked])) if ranked else None}
+    return {m: _summarize([r[m] for r in rows]) for m in METRICS}
 
 
 def _per_task(rows: list[dict], episodes: Sequence[Episode]) -> dict:
@@ -85,21 +104,17 @@ def _per_task(rows: list[dict], episodes: Sequence[Episode]) -> dict:
     return {t: _summary([r for r, ep in zip(rows, episodes) if ep.task == t]) for t in tasks}
 
 
-def figures(folder: Path, episodes: Sequence[Episode], curves_by: dict[str, list[np.ndarray]],
+def figures(folder: Path, episodes: Sequence[Episode], curves_by: dict[str, tuple[str, list[np.ndarray]]],
             count: int) -> list[Path]:
-    """``curves.png``: the true utterance's curve per scorer (min-max scaled) with progress in grey;
-    ``utterances-<scorer>.png``: every utterance's raw curve, the true one named in the title."""
+    """``scores-<scorer>.png`` per scorer: its raw curves on its own unit, one panel per episode."""
     chosen = sorted(range(len(episodes)), key=lambda i: (episodes[i].index, i))[:count]
-    truth = [Panel(_short(f"{episodes[i].name}: {episodes[i].utterances[episodes[i].true_index]}", 64),
-                   {label: c[i][:, episodes[i].true_index] for label, c in curves_by.items()},
-                   episodes[i].progress) for i in chosen]
-    paths = [plot_score_curves(folder / "curves.png", truth)]
-    for label, c in curves_by.items():
-        panels = [Panel(f"{label}: {episodes[i].name}, true utterance {episodes[i].true_index}",
-                        {_short(f"{j} {u}", 30): c[i][:, j] for j, u in enumerate(episodes[i].utterances)})
-                  for i in chosen]
+    paths = []
+    for label, (unit, curves) in curves_by.items():
+        panels = [Panel(f"{label}: {episodes[i].name}",
+                        [(_short(u, 48), curves[i][:, j]) for j, u in enumerate(episodes[i].utterances)],
+                        episodes[i].true_index, episodes[i].progress) for i in chosen]
         safe = re.sub(r"[^\w.-]+", "_", label)
-        paths.append(plot_score_curves(folder / f"utterances-{safe}.png", panels, normalize=False))
+        paths.append(plot_score_curves(folder / f"scores-{safe}.png", panels, unit))
     return paths
 
 
@@ -107,20 +122,11 @@ def _short(text: str, n: int) -> str:
     return text if len(text) <= n else text[:n - 3] + "..."
 
 
-def headline(result: dict) -> dict:
-    """Flat numbers for `dvc metrics show`; keys are prefixed ``<scorer>/`` when there are several."""
-    models = result["models"]
-    out = {}
-    for label, m in models.items():
-        prefix = f"{label}/" if len(models) > 1 else ""
-        for key in ("spearman", "win_rate", "chance_win_rate"):
-            if m[key] is not None:
-                out[prefix + key] = round(m[key], 4)
-        out[prefix + "score_seconds"] = m["seconds"]
-    out["episodes"] = len(result["episodes"])
-    out["seconds"] = result["seconds"]["total"]
-    return out
-
-
 def write_results(out: Path, result: dict) -> dict:
-    return results.write_results(out, result, headline(result), allow_nan=False)
+    """details.json, metrics.json and items.json under `out` (module docstring); returns the metrics."""
+    models = result["models"]
+    metrics = {label: m["metrics"] for label, m in models.items()}
+    items = {label: {"groups": [r["name"] for r in m["episodes"]],
+                     "metrics": {k: {"values": [[r[k] for r in m["episodes"]]]} for k in METRICS}}
+             for label, m in models.items()}
+    return results.write_results(out, result, metrics, allow_nan=False, extra={"items.json": items})

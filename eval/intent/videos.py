@@ -2,8 +2,10 @@
 
 The text file has one utterance per line, the first the true one (blank lines are skipped). There is
 no progress ground truth, so these only get curves (and, given distractors, whether the true
-utterance ends on top). Frames are decoded with PyAV, `max_frames` of them evenly spaced from the
-first to the last, scaled to a short side of `short_side` (the scorers resize again for their model).
+utterance ends on top). Frames are decoded through `pipeline.video.iter_frames`, which turns
+FFmpeg's silent half-decoding of a truncated or damaged file into a `VideoError` (reported here as a
+one-line `DataError` naming the file), `max_frames` of them evenly spaced from the first to the
+last, scaled to a short side of `short_side` (the scorers resize again for their model).
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.images import DataError
+from pipeline.video import VideoError, iter_frames
 
 from .episodes import Episode
 
@@ -42,24 +45,24 @@ def load_videos(folder: str | os.PathLike, max_frames: int = 32, short_side: int
 
 
 def decode_frames(path: Path, max_frames: int, short_side: int) -> np.ndarray:
-    """[T, 3, H, W] uint8: `max_frames` frames evenly spaced over the video (all, if it has fewer)."""
-    import av
+    """[T, 3, H, W] uint8: `max_frames` frames evenly spaced over the video (all, if it has fewer).
+
+    Two passes: the first counts the frames (and checks the whole file decodes), the second keeps
+    the chosen ones."""
     if max_frames < 2:
-        raise ValueError("need max_frames >= 2")
+        raise ValueError(f"max_frames (--video-frames) must be >= 2, got {max_frames}")
     try:
-        with av.open(str(path)) as container:
-            n = sum(1 for _ in container.decode(video=0))
+        n = sum(1 for _ in iter_frames(path))
         keep = set(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int).tolist())
         frames = []
-        with av.open(str(path)) as container:
-            for t, frame in enumerate(container.decode(video=0)):
-                if t in keep:
-                    s = short_side / min(frame.width, frame.height)
-                    frames.append(frame.reformat(width=max(1, round(frame.width * s)),
-                                                 height=max(1, round(frame.height * s)),
-                                                 format="rgb24").to_ndarray().transpose(2, 0, 1))
-    except av.FFmpegError as e:
-        raise DataError(f"{path}: cannot decode ({e})") from e
+        for t, (_, frame) in enumerate(iter_frames(path)):
+            if t in keep:
+                s = short_side / min(frame.width, frame.height)
+                frames.append(frame.reformat(width=max(1, round(frame.width * s)),
+                                             height=max(1, round(frame.height * s)),
+                                             format="rgb24").to_ndarray().transpose(2, 0, 1))
+    except VideoError as e:
+        raise DataError(f"{path}: cannot decode ({e.reason.value}: {e})") from None
     if len(frames) < 2:
         raise DataError(f"{path}: {len(frames)} frame(s); a score curve needs >= 2")
     return np.stack(frames)
