@@ -203,7 +203,7 @@ def _row_note(task: str, d: dict) -> str:
     flags = (["collapsed head"] if d.get("collapsed") else []) + \
             ([f"language: {d['fusion']}"] if d.get("fusion") else [])
     if task in ("control", "imitate") and "language" in d:
-        flags.append(f"language: {d['language']}")
+        flags.append(f"language: {d['language'] or 'none'}")
     if task == "imitate" and d.get("blind_model"):
         flags.append(f"{d['blind_model']} with every instruction removed")
     return ", ".join(flags)

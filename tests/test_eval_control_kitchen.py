@@ -75,4 +75,6 @@ def test_bc_on_supplied_kitchen_demos(demos, tmp_path, model, capsys):
     assert details["env"] == "kitchen" and details["features"][0]["frames"] == 2 * STEPS
     run = details["runs"][0]
     assert [e["step"] for e in run["curve"]] == [10, 20] and run["curve"][0]["episodes"][0]["seed"] not in (0, 1)
-    assert 0.0 <= metrics[f"max_success/{TASK}"] <= 1.0 and json.loads((out / "timings.json").read_text())["metrics"]["seconds"] > 0
+    assert set(metrics) == {"success", "final_success"} and 0.0 <= metrics["success"]["mean"] <= 1.0
+    assert metrics["success"]["n"] == 3 and details["language"] is None                      # the sample's seeds
+    assert json.loads((out / "timings.json").read_text())["details"]["seconds"]["total"] > 0
