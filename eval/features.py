@@ -77,17 +77,17 @@ class FeatureTable:
         return None if self.text is None else self.text.shape[-1]
 
 
-_STANDARDIZED: dict = {}
+_STANDARDIZED: list = []       # [(table, rows digest, standardized table)]: at most one entry
 
 
 def standardized(table: FeatureTable, rows: torch.Tensor) -> FeatureTable:
     """`table.standardized(rows)`, computed once per (table, rows) in a process: every head seed of
-    a run shares its training split."""
-    key = (id(table.tokens), hashlib.sha256(torch.unique(rows).numpy().tobytes()).hexdigest())
-    if key not in _STANDARDIZED:
-        _STANDARDIZED.clear()
-        _STANDARDIZED[key] = table.standardized(rows)
-    return _STANDARDIZED[key]
+    a run shares its training split. The entry holds the table itself, not its `id`: an id is reused
+    once its object is freed, and a later table would get another table's statistics and grid."""
+    digest = hashlib.sha256(torch.unique(rows).numpy().tobytes()).hexdigest()
+    if not (_STANDARDIZED and _STANDARDIZED[0][0] is table and _STANDARDIZED[0][1] == digest):
+        _STANDARDIZED[:] = [(table, digest, table.standardized(rows))]
+    return _STANDARDIZED[0][2]
 
 
 def cache_key(parts: dict) -> str:

@@ -3,6 +3,7 @@ language fusion, standardised tokens, the collapse guard, R-R3M's released inter
 resolution, and run info kept out of the DVC-tracked results."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 import models
-from eval.features import FeatureTable
+from eval.features import FeatureTable, standardized
 from eval.featurizer import ModelFeaturizer, input_preprocess
 from eval.fit import COLLAPSED, prediction_spread
 from eval.heads import Pooler
@@ -67,6 +68,16 @@ def test_standardized_uses_training_rows_and_real_tokens_only():
     t = FeatureTable(tokens, mask, torch.arange(2)).standardized(torch.tensor([0, 0]))
     assert t.tokens[0, :2, 0].tolist() == [-0.70703125, 0.70703125]          # mean 2, std sqrt(2)
     assert t.tokens[0, :2, 1].tolist() == [0.0, 0.0] and t.tokens[0, 2].tolist() == [0.0, 0.0]   # constant; padding
+
+
+def test_standardized_memo_never_hands_one_table_the_statistics_of_another():
+    """Two tables that share a tokens tensor (as a freed table's address can be reused) but differ in
+    grid: each gets its own standardised table, grid included."""
+    tokens, rows = torch.randn(4, 16, 3), torch.arange(2)
+    a = FeatureTable(tokens, torch.ones(4, 16, dtype=torch.bool), torch.arange(4), grid=(4, 4))
+    b = dataclasses.replace(a, grid=(2, 8))
+    assert standardized(a, rows).grid == (4, 4) and standardized(b, rows).grid == (2, 8)
+    assert standardized(b, rows) is standardized(b, rows)                     # still computed once
 
 
 def test_prediction_spread_flags_a_collapsed_head():
