@@ -3,6 +3,12 @@ stages:
     cmd: python -m pipeline sample --out ${sample.out} --clips ${sample.clips} --seed ${sample.seed} --workers ${workers}
     deps:
       - pipeline/sample
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/reasons.py
     params:
       - sample
     outs:
@@ -18,6 +24,13 @@ stages:
       - pipeline/layout.py
       - pipeline/probe.py
       - pipeline/video.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/manifest.py
+      - pipeline/parts.py
+      - pipeline/reasons.py
     params:
       - data.root
       - ingest
@@ -29,13 +42,21 @@ stages:
     cmd: >-
       python -m pipeline decode --root ${data.root} --manifests manifests --shards shards
       --resolution ${decode.resolution} --quality ${decode.quality}
-      --clips-per-shard ${decode.clips_per_shard} --threads ${decode.threads} --workers ${workers}
+      --clips-per-shard ${decode.clips_per_shard} --threads ${decode.threads} --preprocess ${decode.preprocess}
+      --crop-seed ${decode.crop_seed} --workers ${workers}
     deps:
       - manifests/clips.parquet
       - pipeline/decode.py
       - pipeline/frames.py
       - pipeline/tario.py
       - pipeline/video.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/manifest.py
+      - pipeline/parts.py
+      - pipeline/reasons.py
     params:
       - decode
     outs:
@@ -53,6 +74,12 @@ stages:
       - manifests/frames.parquet
       - pipeline/index.py
       - pipeline/sampling.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/manifest.py
+      - pipeline/parts.py
     params:
       - index
     outs:
@@ -63,6 +90,12 @@ stages:
     deps:
       - manifests/clips.parquet
       - pipeline/tokenize.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/manifest.py
+      - pipeline/parts.py
     params:
       - tokenize
     outs:
@@ -75,7 +108,12 @@ stages:
     deps:
       - manifests/captions.parquet
       - pipeline/embed.py
-      - models/language.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/manifest.py
+      - models               # models/language.py, and the package it imports with
     params:
       - embed
     outs:
@@ -93,7 +131,17 @@ stages:
         - shards
         - train
         - models
+        - pipeline/__init__.py
+        - pipeline/embed.py
+        - pipeline/index.py
+        - pipeline/io.py
+        - pipeline/manifest.py
+        - pipeline/parts.py
+        - pipeline/reader.py
+        - pipeline/sampling.py
+        - pipeline/tario.py
       params:
+        - train/configs/base.yaml:
         - train/configs/${item}.yaml:
       outs:                # checkpoints (runs/<model>/checkpoints) hold absolute paths: kept, not tracked
         - runs/${item}/export
@@ -116,6 +164,11 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - eval/__init__.py
+      - eval/data/__init__.py
+      - eval/data/__main__.py
+      - pipeline/__init__.py
+      - pipeline/parts.py
     params:
       - proxy.grasp
     outs:
@@ -132,6 +185,11 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - eval/__init__.py
+      - eval/data/__init__.py
+      - eval/data/__main__.py
+      - pipeline/__init__.py
+      - pipeline/parts.py
     params:
       - proxy.refer
     outs:
@@ -160,6 +218,12 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/baselines.py
+      - eval/oracle.py
+      - eval/__init__.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
     params:
       - evaluate.profile
       - evaluate.seeds
@@ -195,6 +259,12 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/baselines.py
+      - eval/oracle.py
+      - eval/__init__.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
     params:
       - evaluate.profile
       - evaluate.seeds
@@ -229,6 +299,10 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/__init__.py
+        - models
+        - pipeline/__init__.py
+        - pipeline/io.py
       params:
         - evaluate.profile
         - evaluate.seeds
@@ -262,6 +336,11 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/routing.py
+        - eval/__init__.py
+        - models
+        - pipeline/__init__.py
+        - pipeline/io.py
       params:
         - evaluate.profile
         - evaluate.seeds
@@ -303,6 +382,11 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/images.py
+        - eval/__init__.py
+        - models
+        - pipeline/__init__.py
+        - pipeline/io.py
       params:
         - evaluate.profile
         - calibrate
@@ -326,6 +410,12 @@ stages:
       - results/calibration
       - eval/report.py
       - eval/stats.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/results.py
+      - pipeline/__init__.py
+      - pipeline/io.py
     outs:
       - results/report.md:
           cache: false
@@ -349,6 +439,28 @@ stages:
       - eval/imitate/tasks.py
       - eval/imitate/instructions
       - pipeline/video.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/control/__init__.py
+      - eval/features.py
+      - eval/featurizer.py
+      - eval/images.py
+      - eval/imitate/__init__.py
+      - eval/imitate/credit.py
+      - eval/imitate/waypoints.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
+      - pipeline/sample/render.py
+      - pipeline/sample/rollout.py
     params:
       - intent
       - evaluate.profile
@@ -379,6 +491,21 @@ stages:
       - eval/heads.py
       - pipeline/sample/render.py
       - pipeline/sample/rollout.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/routing.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
     params:
       - evaluate.profile
       - episodic.control_args
@@ -406,6 +533,21 @@ stages:
       - eval/heads.py
       - pipeline/sample/render.py
       - pipeline/sample/rollout.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/routing.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
     params:
       - evaluate.profile
       - episodic.control_args
@@ -435,6 +577,21 @@ stages:
       - eval/heads.py
       - pipeline/sample/render.py
       - pipeline/sample/rollout.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/routing.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
     params:
       - evaluate.profile
       - episodic.imitate_args
@@ -463,6 +620,21 @@ stages:
       - eval/heads.py
       - pipeline/sample/render.py
       - pipeline/sample/rollout.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/routing.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
     params:
       - evaluate.profile
       - episodic.imitate_args
@@ -490,6 +662,21 @@ stages:
       - eval/heads.py
       - pipeline/sample/render.py
       - pipeline/sample/rollout.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/images.py
+      - eval/routing.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
     params:
       - evaluate.profile
       - episodic.blind

@@ -16,10 +16,12 @@ ingest:
   min_frames: 5             # a clip needs five distinct frames
 
 decode:
-  resolution: 240           # short side, then centre square crop (as the reference)
+  resolution: 240           # v2: short side, then centre square crop (as the reference); v1: crop size
   quality: 85               # JPEG quality
   clips_per_shard: 32       # use ~512 on real data (~150 MB shards)
   threads: 1                # decoder threads per worker (parallelism is over worker processes)
+  preprocess: v2            # v1 = the released checkpoints' preprocessing (resolution is then the crop: 224)
+  crop_seed: 0              # v1 only: seed of the per-clip crop offsets
 
 index:
   epochs: 20                # the paper trains 400

@@ -76,8 +76,8 @@ def rate(make, n: int) -> float:
 def training_throughput(config: str, batches: int) -> float:
     """Median examples/s over `batches` steps of the sample recipe (after the first)."""
     import lightning as L
-    from lightning.pytorch.cli import LightningCLI
 
+    from train.cli import DEFAULTS, PretrainCLI, with_bases
     from train.datamodule import PretrainData
     from train.module import PretrainModule
 
@@ -93,13 +93,12 @@ def training_throughput(config: str, batches: int) -> float:
 
     rec = Rate()
     with tempfile.TemporaryDirectory() as tmp:
-        LightningCLI(PretrainModule, PretrainData, run=True, args=[
+        PretrainCLI(PretrainModule, PretrainData, run=True, args=with_bases([
             "fit", "--config", config, "--trainer.max_epochs", "1", "--trainer.limit_train_batches", str(batches),
             "--trainer.limit_val_batches", "0", "--trainer.logger", "false", "--trainer.callbacks", "[]",
             "--trainer.enable_checkpointing", "false", "--trainer.enable_progress_bar", "false",
-            "--model.export_dir", "null", "--model.metrics_file", "null", "--trainer.default_root_dir", tmp],
-            trainer_defaults={"callbacks": [rec], "reload_dataloaders_every_n_epochs": 1,
-                              "use_distributed_sampler": False, "accelerator": "cpu", "devices": 1})
+            "--trainer.default_root_dir", tmp]),
+            trainer_defaults={**DEFAULTS, "deterministic": False, "callbacks": [rec]})
     return statistics.median(rec.rates)
 
 

@@ -5,7 +5,8 @@ Masks. `attention_mask(keep, ...)` builds what every block takes from a [B, N] b
 by default a real key-padding mask (no query attends to a padded key). With `reference_compat` it
 builds the authors' mask instead, which blanks the *query rows* of padded positions (their softmax
 becomes uniform over all keys) while valid queries still attend to padded keys -- needed to
-reproduce the released weights' features (reference notes section 1.1).
+reproduce the released weights' features (reference notes section 1.1). `Attention` applies that
+one by zeroing the blanked queries, not through SDPA: see `Attention.forward`.
 """
 from __future__ import annotations
 
@@ -79,6 +80,13 @@ class Attention(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         q, k, v = self.split_heads(x)
+        if mask is not None and mask.shape[-1] == 1 < mask.shape[-2]:
+            # The authors' query-row mask (`attention_mask(..., reference_compat=True)`). They
+            # `masked_fill` a blanked row's scores (voltron/models/util/transformer.py, Attention), so
+            # the row is uniform over all keys and sends no gradient to q or k. A zero query gives the
+            # same row and gradients; an additive dtype-min mask through SDPA gives the same forward but
+            # leaks q/k gradients and (CPU, torch 2.13) a wrong value gradient for such rows.
+            q, mask = q * mask, None
         return self.merge_heads(F.scaled_dot_product_attention(q, k, v, attn_mask=mask))
 
 
@@ -142,14 +150,13 @@ def attention_mask(keep: torch.Tensor, dtype: torch.dtype, reference_compat: boo
 
     Default: a boolean mask of shape [B, 1, N, N] that blocks padded keys (and what `allowed`
     forbids); query rows of padded tokens keep at least their allowed keys so no row is empty.
-    `reference_compat` (the encoder's, so no `allowed`): an additive float mask that fills the whole
-    row of each padded query with the dtype's minimum, as the authors' code does.
+    `reference_compat` (the encoder's, so no `allowed`): a boolean [B, 1, N, 1] (True = real
+    query); `Attention` blanks the other rows as the authors' code does (uniform over all keys).
     """
     if reference_compat:
         if allowed is not None:
             raise ValueError("the authors' mask is the encoder's: it takes no `allowed` pattern")
-        blank = ~keep[:, None, :, None]                              # blanks query rows
-        return torch.zeros(blank.shape, dtype=dtype, device=keep.device).masked_fill(blank, torch.finfo(dtype).min)
+        return keep[:, None, :, None]                                # query rows, not keys
     ok = keep[:, None, None, :]                                      # blocks keys
     fallback = torch.ones_like(ok) if allowed is None else allowed[None, None]
     if allowed is not None:

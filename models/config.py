@@ -1,7 +1,8 @@
 """Model configurations: sizes, presets and the one dataclass every model is built from."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+import typing
+from dataclasses import asdict, dataclass, field, fields, make_dataclass, replace
 
 SIZES = {   # encoder depth/width/heads, decoder depth/width/heads (reference notes section 1.3)
     "tiny": dict(depth=2, width=64, heads=2, decoder_depth=1, decoder_width=32, decoder_heads=2),
@@ -76,3 +77,16 @@ def preset(name: str, size: str | None = None, **overrides) -> ModelConfig:
     p = dict(PRESETS[name])
     cfg = sized(size or p.pop("size", "small"), **{k: v for k, v in p.items() if k != "size"})
     return replace(cfg, **overrides)
+
+
+# Every ModelConfig field as an optional override of a preset (None keeps the preset's value): the
+# training module takes these, so LightningCLI offers each as `--model.<field>` (train/module.py).
+_TYPES = typing.get_type_hints(ModelConfig)
+Overrides = make_dataclass("Overrides", [(f.name, typing.Optional[_TYPES[f.name]], field(default=None))
+                                         for f in fields(ModelConfig)])
+
+
+def overridden(name: str, overrides: Overrides) -> ModelConfig:
+    """`preset(name)` with every field `overrides` sets (size first: it sets the depths and widths)."""
+    given = {k: v for k, v in asdict(overrides).items() if v is not None}
+    return preset(name, size=given.pop("size", None), **given)

@@ -33,6 +33,14 @@ def load_tokenizer(source: str = "minilm"):
         raise FileNotFoundError(_missing(name)) from e
 
 
+def vocabulary_digest(source: str = "minilm") -> str:
+    """A short fingerprint of the tokenizer's vocabulary: cached features record it (pipeline/embed.py)."""
+    import hashlib
+    import json
+    vocab = load_tokenizer(source).get_vocab()
+    return hashlib.sha256(json.dumps(sorted(vocab.items())).encode()).hexdigest()[:16]
+
+
 def _missing(name: str) -> str:
     return (f"language model {name!r} is not available offline: put a saved Hugging Face model in a folder "
             f"and pass its path, or cache it on a networked machine with "

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .parts import Part
+from .errors import LayoutError, StrictError
 
 EXIT_INPUT, EXIT_STRICT = 2, 3
 
@@ -43,10 +43,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--root", type=Path, required=True)
     p.add_argument("--manifests", type=Path, required=True)
     p.add_argument("--shards", type=Path, required=True)
-    p.add_argument("--resolution", type=int, default=240)
+    p.add_argument("--resolution", type=int, default=240,
+                   help="v2: side of the centre square; v1: the crop size (224 for the released checkpoints)")
     p.add_argument("--quality", type=int, default=85, help="JPEG quality")
     p.add_argument("--clips-per-shard", type=int, default=512)
     p.add_argument("--threads", type=int, default=1, help="decoder threads per worker")
+    p.add_argument("--preprocess", default="v2", metavar="v2|v1",
+                   help="v2: scale + centre square; v1: the released checkpoints' rule (resize to "
+                        "int(1.1*resolution) square, one seeded crop per clip)")
+    p.add_argument("--crop-seed", type=int, default=0, help="v1: seed of the per-clip crop offsets")
     _common(p)
 
     p = sub.add_parser("index", help="data-locked epoch index files")
@@ -85,17 +90,21 @@ def run(a: argparse.Namespace) -> None:
               f"-> {s['out']}")
     elif a.stage == "ingest":
         from .ingest import ingest
+        from .parts import Part
         ingest(a.root, a.manifests, tuple(s for s in a.splits.split(",") if s), a.min_frames, a.workers,
                Part.parse(a.part), a.strict)
     elif a.stage == "decode":
         from .decode import DecodeConfig, decode
-        cfg = DecodeConfig(a.resolution, a.quality, a.clips_per_shard, a.threads)
+        from .parts import Part
+        cfg = DecodeConfig(a.resolution, a.quality, a.clips_per_shard, a.threads, a.preprocess, a.crop_seed)
         decode(a.root, a.manifests, a.shards, cfg, a.workers, Part.parse(a.part))
     elif a.stage == "index":
         from .index import build_index
+        from .parts import Part
         build_index(a.manifests, a.epochs, a.seed, a.mode, a.val_clips, a.workers, Part.parse(a.part))
     elif a.stage == "tokenize":
         from .tokenize import tokenize
+        from .parts import Part
         tokenize(a.manifests, a.tokenizer, a.max_length, Part.parse(a.part))
     elif a.stage == "embed":
         from .embed import embed
@@ -107,8 +116,6 @@ def run(a: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     a = parser().parse_args(argv)
-    from .ingest import StrictError
-    from .layout import LayoutError
     try:
         run(a)
     except StrictError as e:

@@ -9,6 +9,12 @@ clips that failed, the parameter fingerprint and the tar's sha256), written in t
 atomically. A rerun keeps a shard only if its sidecar's fingerprint and hash match the tar on disk,
 so a killed run resumes and ends byte-identical to an uninterrupted one. The merge step concatenates
 the sidecars in shard order into `frames.parquet` and `decode-rejects.parquet`.
+
+`preprocess` picks the frame rule (pipeline/frames.py): `v2`, the default, or `v1`, the authors' rule the
+released checkpoints were trained on (reference notes section 4.3), where `resolution` is the
+crop size (224 for those checkpoints). A v1 run records itself in each clip's JSON (with its crop) and in
+the schema metadata of the sidecars and `frames.parquet` under `decode`; v2 output carries no such record,
+so it stays byte-identical to the output from before the option existed (`preprocess_of` reads either).
 """
 from __future__ import annotations
 
@@ -22,9 +28,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .frames import transform
+from .frames import transform, transform_v1, v1_offset, v1_scaled
 from .io import atomic_output, clear_stale_tmp, read_parquet, sha256_file, write_parquet
-from .manifest import (FRAMES, REJECTS, clips_path, decode_rejects_path, frames_path, rejects_path)
+from .manifest import (FRAMES, REJECTS, clips_path, decode_rejects_path, frames_path, preprocess_of,  # noqa: F401
+                       rejects_path)
 from .parts import Part, parallel_map
 from .reasons import Reason
 from .tario import TarWriter
@@ -32,6 +39,7 @@ from .video import VideoError, iter_frames
 
 FORMAT_VERSION = 1
 SHARD_RE = re.compile(r"^frames-(\d{6})\.(tar|parquet)$")
+PREPROCESS = ("v2", "v1")
 
 
 @dataclass(frozen=True)
@@ -40,8 +48,12 @@ class DecodeConfig:
     quality: int = 85
     clips_per_shard: int = 512
     threads: int = 1            # decoder threads per worker process
+    preprocess: str = "v2"      # "v1": resize to int(1.1 * resolution) square, one seeded crop per clip
+    crop_seed: int = 0          # v1 only: the crop offsets are a hash of (crop_seed, clip id)
 
     def __post_init__(self):
+        if self.preprocess not in PREPROCESS:
+            raise ValueError(f"preprocess must be one of {', '.join(PREPROCESS)}, got {self.preprocess!r}")
         if not 16 <= self.resolution <= 4096:
             raise ValueError(f"resolution must be in [16, 4096], got {self.resolution}")
         if not 1 <= self.quality <= 100:
@@ -64,10 +76,31 @@ def shard_name(k: int, ext: str) -> str:
     return f"frames-{k:06d}.{ext}"
 
 
+def fingerprint_params(cfg: DecodeConfig) -> dict:
+    """The parameters a shard's fingerprint covers. v2 leaves out the fields added with v1, so its
+    fingerprints (and sidecars) are the ones written before they existed and old v2 shards are kept."""
+    params = asdict(cfg)
+    if cfg.preprocess == "v2":
+        del params["preprocess"], params["crop_seed"]
+    return params
+
+
 def fingerprint(cfg: DecodeConfig, clips: list[dict]) -> str:
     keys = [(c["id"], c["sha256"], c["n_frames"], c["split"], c["label"]) for c in clips]
-    blob = json.dumps([FORMAT_VERSION, asdict(cfg), keys], sort_keys=True).encode()
+    blob = json.dumps([FORMAT_VERSION, fingerprint_params(cfg), keys], sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()
+
+
+def preprocess_record(cfg: DecodeConfig) -> dict | None:
+    """What a v1 run stores under `decode` in the sidecar / frames.parquet metadata (None for v2)."""
+    if cfg.preprocess == "v2":
+        return None
+    return {"preprocess": cfg.preprocess, "resolution": cfg.resolution, "scaled": v1_scaled(cfg.resolution),
+            "crop_seed": cfg.crop_seed}
+
+
+def clip_crop(c: dict, cfg: DecodeConfig) -> tuple[int, int] | None:
+    return v1_offset(c["id"], cfg.crop_seed, cfg.resolution) if cfg.preprocess == "v1" else None
 
 
 def clip_metadata(c: dict, cfg: DecodeConfig) -> bytes:
@@ -75,13 +108,19 @@ def clip_metadata(c: dict, cfg: DecodeConfig) -> bytes:
                               "fps", "width", "height", "sha256")}
     meta["source"] = {"width": meta.pop("width"), "height": meta.pop("height"), "sha256": meta.pop("sha256")}
     meta.update(resolution=cfg.resolution, quality=cfg.quality)
+    if (crop := clip_crop(c, cfg)) is not None:     # v2 JSON keeps its pre-v1 bytes
+        meta.update(preprocess_record(cfg), crop={"top": crop[0], "left": crop[1], "size": cfg.resolution})
     return (json.dumps(meta, sort_keys=True) + "\n").encode()
 
 
 def _write_clip(tar: TarWriter, c: dict, root: Path, cfg: DecodeConfig) -> list[dict]:
-    rows = []
+    rows, crop = [], clip_crop(c, cfg)
+    if crop is None:
+        encode = partial(transform, resolution=cfg.resolution, quality=cfg.quality)
+    else:
+        encode = partial(transform_v1, crop=cfg.resolution, offset=crop, quality=cfg.quality)
     for i, (_, frame) in enumerate(iter_frames(root / c["path"], cfg.threads)):
-        m = tar.add(f"{c['id']}.{i:06d}.jpg", transform(frame, cfg.resolution, cfg.quality))
+        m = tar.add(f"{c['id']}.{i:06d}.jpg", encode(frame))
         rows.append({"id": c["id"], "frame": i, "member": m.name, "offset": m.offset, "size": m.size,
                      "crc32": m.crc32})
     if len(rows) != c["n_frames"]:
@@ -114,6 +153,8 @@ def write_shard(k: int, clips: list[dict], root: Path, shards: Path, cfg: Decode
     table = pa.Table.from_pylist([{**r, "shard": name} for r in rows], schema=FRAMES)
     meta = {"fingerprint": fp, "tar_sha256": sha256_file(shards / name),
             "tar_size": str((shards / name).stat().st_size), "rejects": json.dumps(rejects)}
+    if (record := preprocess_record(cfg)) is not None:
+        meta["decode"] = json.dumps(record, sort_keys=True)
     with atomic_output(shards / shard_name(k, "parquet")) as tmp:
         pq.write_table(table.replace_schema_metadata(meta), tmp, compression="zstd")
     return True
@@ -163,10 +204,11 @@ def decode(root: Path, manifests: Path, shards: Path, cfg: DecodeConfig = Decode
     if any(side is None for side in sides):
         print(f"decode {part.tag}: {written} shard(s) written; merge runs once all parts have finished")
         return DecodeResult(len(jobs), written, 0, 0, 0, complete=False)
-    return merge(manifests, shards, jobs, sides, written)
+    return merge(manifests, shards, jobs, sides, written, preprocess_record(cfg))
 
 
-def merge(manifests: Path, shards: Path, jobs, sides: list[pa.Table], written: int) -> DecodeResult:
+def merge(manifests: Path, shards: Path, jobs, sides: list[pa.Table], written: int,
+          record: dict | None = None) -> DecodeResult:
     for p in shards.iterdir():           # shards left over from a run with more clips or other params
         m = SHARD_RE.match(p.name)
         if m and int(m.group(1)) >= len(jobs):
@@ -174,7 +216,8 @@ def merge(manifests: Path, shards: Path, jobs, sides: list[pa.Table], written: i
     frames = pa.concat_tables([s.replace_schema_metadata(None) for s in sides]) if sides else FRAMES.empty_table()
     rejects = [r for s in sides for r in json.loads(s.schema.metadata[b"rejects"])]
     write_parquet(decode_rejects_path(manifests), pa.Table.from_pylist(rejects, schema=REJECTS))
-    write_parquet(frames_path(manifests), frames)
+    write_parquet(frames_path(manifests), frames,
+                  None if record is None else {"decode": json.dumps(record, sort_keys=True)})
     n_clips = sum(len(c) for _, c in jobs) - len(rejects)
     result = DecodeResult(len(jobs), written, n_clips, frames.num_rows, len(rejects))
     ingest_rejects = read_parquet(rejects_path(manifests)).num_rows if rejects_path(manifests).is_file() else 0

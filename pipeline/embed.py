@@ -3,8 +3,9 @@
 Writes `manifests/language/features.safetensors` -- `features` fp16 [U, L, D] (last hidden states of
 the frozen LM for each distinct caption, padded to L), `input_ids` int32 [U, L], `attention_mask`
 int8 [U, L] -- and `manifests/language/index.parquet` (clip id -> row). The token ids are those of
-`captions.parquet`. One thread and a fixed batch size keep the floating-point results bit-identical
-from run to run.
+`captions.parquet`. The file's metadata records the language model, its width and its vocabulary's
+digest; training refuses features that do not match its model (train/features.py). One thread and a
+fixed batch size keep the floating-point results bit-identical from run to run.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def embed(manifests: Path, language: str = "minilm", batch_size: int = 64, threa
     import torch
     from safetensors.torch import save_file
 
-    from models.language import FrozenLanguageModel
+    from models.language import FrozenLanguageModel, vocabulary_digest
 
     if batch_size < 1 or threads < 1:
         raise ValueError("batch_size and threads must be >= 1")
@@ -50,7 +51,8 @@ def embed(manifests: Path, language: str = "minilm", batch_size: int = 64, threa
                       ) if len(uid) else torch.zeros(0, ids.shape[1] if ids.size else 0, lm.dim)
     out = language_dir(Path(manifests))
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"language": language, "dim": str(lm.dim), "captions": str(len(uid)), "batch_size": str(batch_size)}
+    meta = {"language": language, "dim": str(lm.dim), "vocabulary": vocabulary_digest(language),
+            "captions": str(len(uid)), "batch_size": str(batch_size)}
     with atomic_output(out / "features.safetensors") as tmp:
         # one metadata key: safetensors writes its metadata map in hash order, which varies by process
         save_file({"features": feats.half().contiguous(), "input_ids": uid.int().contiguous(),

@@ -1,7 +1,9 @@
-"""The per-frame transform of the decode stage: centre square of the frame, scaled to `resolution`,
-JPEG-encoded.
+"""The per-frame transforms of the decode stage, JPEG-encoded.
 
-Only the centre square is colour-converted: VP9 gives yuv420p, so we take the planes as zero-copy
+`v2` (default): centre square of the frame, scaled to `resolution`. `v1`: the authors' v1 rule, which
+the released checkpoints were trained on (see `transform_v1`).
+
+In v2 only the centre square is colour-converted: VP9 gives yuv420p, so we take the planes as zero-copy
 views, cut the smallest window with even borders that holds the square (chroma is subsampled 2x2),
 convert that window with OpenCV, and slice the square out. OpenCV's I420 conversion upsamples chroma
 by replication, so this gives exactly the pixels a full-frame conversion would, at a fraction of the
@@ -9,6 +11,8 @@ cost, and it works for odd widths such as Sth-Sth's 427 px, which a full-frame I
 cannot take (`tests/test_decode.py` checks both). Other pixel formats go through FFmpeg's swscale.
 """
 from __future__ import annotations
+
+import hashlib
 
 import av
 import cv2
@@ -62,3 +66,35 @@ def encode_jpeg(img: np.ndarray, quality: int) -> bytes:
 
 def transform(frame: av.VideoFrame, resolution: int, quality: int) -> bytes:
     return encode_jpeg(resize_square(centre_square_bgr(frame), resolution), quality)
+
+
+V1_SCALE = 1.1    # voltron/preprocessing/v1/transforms.py: get_pre_transform(..., scale_factor=1.1)
+
+
+def v1_scaled(crop: int) -> int:
+    """Side of the square every frame is first resized to (246 for crop 224), computed as the reference does."""
+    return int(crop * V1_SCALE)
+
+
+def v1_offset(clip_id: str, seed: int, crop: int) -> tuple[int, int]:
+    """(top, left) of the one crop a clip's frames share. The reference draws
+    `x1, y1 = np.random.randint(0, w - tw), np.random.randint(0, h - th)` from the global RNG
+    (voltron/preprocessing/v1/transforms.py `RandomCropVideo`), so offsets lie in [0, scaled - crop),
+    the last one excluded; we keep that range but derive the draw from a hash of (seed, clip id), so the
+    bytes do not depend on workers, parts, reruns or the numpy version."""
+    span = v1_scaled(crop) - crop
+    d = hashlib.sha256(f"voltron-v1-crop/{seed}/{clip_id}".encode()).digest()
+    left, top = (int.from_bytes(d[i:i + 8], "big") % span for i in (0, 8))
+    return top, left
+
+
+def transform_v1(frame: av.VideoFrame, crop: int, offset: tuple[int, int], quality: int) -> bytes:
+    """The reference's v1 pre-transform (reference notes section 4.3;
+    voltron/preprocessing/v1/utils.py `process_video`, transforms.py `Scale`, `RandomCropVideo`): the
+    full frame through FFmpeg's RGB conversion (`to_rgb()` there; bgr24 here gives the same pixels in
+    OpenCV's order), `cv2.resize` to scaled x scaled with its default INTER_LINEAR (aspect ratio
+    distorted), then the clip's crop x crop window at `offset`. The reference wrote with `cv2.imwrite`'s
+    default JPEG quality (95); here `quality` stays the stage's parameter."""
+    side, (top, left) = v1_scaled(crop), offset
+    img = cv2.resize(frame.to_ndarray(format="bgr24"), (side, side))
+    return encode_jpeg(img[top:top + crop, left:left + crop], quality)

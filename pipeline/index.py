@@ -6,9 +6,12 @@ of the 5 frames), `pair` ((first, later) for the 4 later frames) and `quintet` (
 its own shuffled order, each example with a uniform draw `u` that language-generation models compare
 with their alpha. One Parquet file per epoch, rows ordered by (kind, position): "example k of epoch e"
 for a model is row `position == k` of its kind. `validation.parquet` is the same for the first
-`val_clips` validation clips, from a fixed seed.
+`val_clips` validation clips, from a fixed seed. Every file's schema metadata records the frame rule
+(`mode`) and seed, which training checks against its recipe's `data.frame_rule`.
 """
 from __future__ import annotations
+
+import json
 
 import re
 from dataclasses import dataclass
@@ -17,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pyarrow.compute as pc
 
 from .io import clear_stale_tmp, read_parquet, write_parquet
@@ -77,10 +81,21 @@ def examples(rng: np.random.Generator, clips: Clips, epoch: int, mode: str) -> p
     return pa.concat_tables(parts)
 
 
+def record(mode: str, seed: int) -> dict[str, str]:
+    """Schema metadata of every index file: the frame rule and seed that drew it."""
+    return {"index": json.dumps({"mode": mode, "seed": seed}, sort_keys=True)}
+
+
+def frame_rule_of(manifests: Path) -> str | None:
+    """The frame rule (`mode`) the index of `manifests` was drawn with (None: not recorded)."""
+    meta = pq.read_schema(index_dir(Path(manifests)) / epoch_name(0)).metadata or {}
+    return json.loads(meta[b"index"])["mode"] if b"index" in meta else None
+
+
 def _write_epoch(epoch: int, clips: Clips, out: Path, seed: int, mode: str) -> None:
     rng = np.random.default_rng(np.random.SeedSequence([seed, epoch]))
     clear_stale_tmp(out / epoch_name(epoch))
-    write_parquet(out / epoch_name(epoch), examples(rng, clips, epoch, mode))
+    write_parquet(out / epoch_name(epoch), examples(rng, clips, epoch, mode), record(mode, seed))
 
 
 def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", val_clips: int = 1000,
@@ -103,7 +118,7 @@ def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", va
         val = Clips(val.ids[:val_clips], val.n_frames[:val_clips])
         rng = np.random.default_rng(np.random.SeedSequence([seed, VALIDATION_STREAM]))
         clear_stale_tmp(out / "validation.parquet")
-        write_parquet(out / "validation.parquet", examples(rng, val, -1, mode))
+        write_parquet(out / "validation.parquet", examples(rng, val, -1, mode), record(mode, seed))
         for p in out.iterdir():                      # epochs left over from a run with more epochs
             if (m := EPOCH_RE.match(p.name)) and int(m.group(1)) >= epochs:
                 p.unlink()

@@ -12,15 +12,12 @@ from pathlib import Path
 import pyarrow as pa
 
 from . import layout as L
+from .errors import StrictError  # noqa: F401  (re-exported: `from pipeline.ingest import StrictError`)
 from .io import sha256_file, write_parquet
 from .manifest import CLIPS, REJECTS, clips_path, parts_dir, rejects_path
 from .parts import Part, gather, parallel_map, run_key
 from .probe import probe
 from .video import VideoError
-
-
-class StrictError(Exception):
-    """--strict was given and some clips were rejected."""
 
 
 @dataclass(frozen=True)

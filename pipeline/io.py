@@ -43,9 +43,10 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def write_parquet(path: str | os.PathLike, table: pa.Table) -> None:
-    """Write `table` with fixed settings (zstd, one row-group size, no pandas metadata)."""
-    table = table.replace_schema_metadata(None).combine_chunks()   # chunking would change the bytes
+def write_parquet(path: str | os.PathLike, table: pa.Table, metadata: dict[str, str] | None = None) -> None:
+    """Write `table` with fixed settings (zstd, one row-group size, no pandas metadata; only the
+    schema `metadata` given here)."""
+    table = table.replace_schema_metadata(metadata).combine_chunks()   # chunking would change the bytes
     with atomic_output(path) as tmp:
         pq.write_table(table, tmp, compression="zstd", row_group_size=1 << 20, write_statistics=True)
 

@@ -23,16 +23,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .errors import LayoutError  # noqa: F401  (re-exported: `pipeline.layout.LayoutError`)
 from .reasons import Reason
 
 SPLITS = ("train", "validation", "test")
 ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 _SLOT_RE = re.compile(r"\[(.*?)\]")
 _CONTROL_RE = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")
-
-
-class LayoutError(Exception):
-    """The dataset root cannot be read as either Sth-Sth layout (a usage error, not a reject)."""
 
 
 @dataclass(frozen=True)

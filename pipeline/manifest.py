@@ -1,9 +1,11 @@
 """Schemas and paths of the manifest files, in one place so every stage agrees on them."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 CLIPS = pa.schema([
     ("row", pa.int64()), ("id", pa.string()), ("split", pa.string()), ("label", pa.string()),
@@ -48,3 +50,9 @@ def index_dir(manifests: Path) -> Path:
 
 def parts_dir(manifests: Path, stage: str) -> Path:
     return Path(manifests) / ".parts" / stage
+
+
+def preprocess_of(manifests: Path) -> dict:
+    """The frame preprocessing that produced `frames.parquet`: the v1 record, or {"preprocess": "v2"}."""
+    meta = pq.read_schema(frames_path(Path(manifests))).metadata or {}
+    return json.loads(meta[b"decode"]) if b"decode" in meta else {"preprocess": "v2"}

@@ -66,7 +66,7 @@ def test_repro_twice_and_switch_dataset(project):
                intent__models="runs/v-gen/export,oracle,random,time")
     recipe = work / "train" / "configs" / "r-r3m-vit.yaml"         # 6 training clips: batches of 4
     cfg = yaml.safe_load(recipe.read_text())
-    cfg["data"]["batch_size"] = 4
+    cfg["data"] = {**cfg.get("data", {}), "batch_size": 4}
     recipe.write_text(yaml.safe_dump(cfg))
     dvc = (sys.executable, "-m", "dvc")
     out = sh(work, *dvc, "repro").stdout

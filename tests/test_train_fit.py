@@ -10,11 +10,11 @@ from pipeline.embed import embed
 from train.__main__ import main as cli
 from train.datamodule import PretrainData
 from train.module import PretrainModule
+from train.needs import RunError
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "train" / "configs").rglob("*.yaml"))
-DATA = {"v-cond": {}, "v-dual": {"kind": "pair"}, "v-gen": {"kind": "pair", "alpha": 0.5},
-        "v-cond-nolang": {"captions": False}, "r-mvp": {"captions": False}, "r-m3ae": {"features": False},
-        "r-r3m-vit": {"kind": "quintet", "normalize": "none"}, "r-r3m-rn50": {"kind": "quintet", "normalize": "none"}}
+CONFIGS = sorted(c for c in (Path(__file__).resolve().parents[1] / "train" / "configs").rglob("*.yaml")
+                 if c.name != "base.yaml")
+MODELS = ["r-m3ae", "r-mvp", "r-r3m-rn50", "r-r3m-vit", "v-cond", "v-cond-nolang", "v-dual", "v-gen"]
 
 
 @pytest.fixture(scope="module")
@@ -24,13 +24,13 @@ def data(built):
     return m, s
 
 
-@pytest.mark.parametrize("name", sorted(DATA))
+@pytest.mark.parametrize("name", MODELS)
 def test_every_model_fits_a_few_steps_and_exports(data, name, tmp_path):
     m, s = data
     opt = {"optimizer": "adam", "lr": 1e-4, "weight_decay": 0.0} if name.startswith("r-r3m") else {}
-    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=1, max_epochs=1,
+    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=1,
                             export_dir=str(tmp_path / "export"), **opt)
-    dm = PretrainData(str(m), str(s), batch_size=4, resolution=64, **DATA[name])
+    dm = PretrainData(str(m), str(s), batch_size=4)
     trainer = L.Trainer(max_epochs=1, limit_train_batches=3, limit_val_batches=1, accelerator="cpu",
                         logger=False, enable_checkpointing=False, enable_progress_bar=False,
                         reload_dataloaders_every_n_epochs=1, use_distributed_sampler=False, deterministic=True)
@@ -47,13 +47,12 @@ def test_compiled_blocks_fit_like_eager_ones(data):
     losses = []
     for compile in (False, True):
         L.seed_everything(3)
-        module = PretrainModule(model="v-cond", size="tiny", resolution=64, warmup_epochs=1, max_epochs=1,
-                                compile=compile)
+        module = PretrainModule(model="v-cond", size="tiny", resolution=64, warmup_epochs=1, compile=compile)
         trainer = L.Trainer(max_epochs=1, limit_train_batches=2, limit_val_batches=0, accelerator="cpu",
                             logger=False, enable_checkpointing=False, enable_progress_bar=False,
                             reload_dataloaders_every_n_epochs=1, use_distributed_sampler=False,
                             deterministic=True)
-        trainer.fit(module, PretrainData(str(m), str(s), batch_size=4, resolution=64))
+        trainer.fit(module, PretrainData(str(m), str(s), batch_size=4))
         losses.append(trainer.logged_metrics["train/loss_epoch"].item())
     assert losses[1] == pytest.approx(losses[0], abs=1e-5)
 
@@ -71,8 +70,8 @@ def test_configs_parse_with_print_config(config, capsys):
 def test_loss_of_a_repeated_batch_goes_down(data, name):
     m, s = data
     opt = {"optimizer": "adam", "lr": 1e-3, "weight_decay": 0.0} if name.startswith("r-r3m") else {"base_lr": 0.3}
-    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=0.01, max_epochs=20, **opt)
-    dm = PretrainData(str(m), str(s), batch_size=4, resolution=64, validate=False, **DATA[name])
+    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=0.01, **opt)
+    dm = PretrainData(str(m), str(s), batch_size=4, validate=False)
     losses = []
 
     class Record(L.Callback):
@@ -90,6 +89,7 @@ def test_loss_of_a_repeated_batch_goes_down(data, name):
 def test_an_epoch_smaller_than_one_batch_is_an_error(data):
     """drop_last would leave no batch at all: say so instead of training on nothing."""
     m, s = data
-    dm = PretrainData(str(m), str(s), batch_size=10_000, resolution=64, validate=False, **DATA["v-cond"])
-    with pytest.raises(ValueError, match="fewer than data.batch_size=10000"):
+    dm = PretrainData(str(m), str(s), batch_size=10_000, validate=False)
+    dm.connect(PretrainModule(model="v-cond", size="tiny", resolution=64).data_needs)
+    with pytest.raises(RunError, match="fewer than data.batch_size=10000"):
         dm.train_dataloader()

@@ -29,12 +29,10 @@ class Record(L.Callback):
 
 def fit(m, s, name="v-gen", ckpt=None, ckpt_dir=None, max_steps=-1, batch=None, limit=5, **trainer):
     L.seed_everything(0)
-    kind = {"v-gen": "pair", "r-r3m-vit": "quintet"}.get(name, "single")
-    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=1, max_epochs=2,
+    module = PretrainModule(model=name, size="tiny", resolution=64, warmup_epochs=1,
                             **({"optimizer": "adam", "lr": 1e-3} if name.startswith("r-r3m") else {}))
-    dm = PretrainData(str(m), str(s), kind=kind, batch_size=batch or (2 if kind == "quintet" else 4), resolution=64,
-                      validate=False, features=False,
-                      alpha=0.5 if name == "v-gen" else 0.0, normalize="none" if kind == "quintet" else "imagenet")
+    dm = PretrainData(str(m), str(s), batch_size=batch or (2 if name.startswith("r-r3m") else 4), validate=False,
+                      features=False)
     rec = Record(trainer.pop("out", None))
     callbacks = [rec] + ([ModelCheckpoint(dirpath=ckpt_dir, every_n_train_steps=3, save_top_k=-1,
                                           save_on_train_epoch_end=False)] if ckpt_dir else [])

@@ -1,7 +1,8 @@
 """The LightningDataModule over the frozen shards: one epoch index file per training epoch.
 
-Resuming: `state_dict()` (saved in every checkpoint) records the epoch and how many examples each rank
-has consumed; after `load_state_dict()` the first training loader starts at the next unseen example.
+Resuming: `state_dict()` (saved in every checkpoint) records the epoch, how many examples each rank
+has consumed and whether the epoch was finished; after `load_state_dict()` the training loader of
+the resumed epoch starts at the next unseen example (of the next epoch, for a finished one).
 """
 from __future__ import annotations
 
@@ -10,32 +11,64 @@ from pathlib import Path
 import lightning as L
 from torch.utils.data import DataLoader
 
+from pipeline.index import frame_rule_of
+from pipeline.manifest import index_dir, preprocess_of
 from pipeline.reader import EpochIndex
 
 from .data import EpochDataset, EpochSampler, Transform
+from .features import check_features
+from .needs import DataNeeds, RunError
 
 
 class PretrainData(L.LightningDataModule):
-    def __init__(self, manifests: str = "manifests", shards: str = "shards", kind: str = "single",
-                 batch_size: int = 8, num_workers: int = 0, resolution: int = 224, normalize: str = "imagenet",
-                 captions: bool = True, features: bool = True, alpha: float = 0.0, validate: bool = True,
-                 patch: int = 16, seed: int = 0):
-        """kind: single (V-Cond, R-MVP, no-language, R-M3AE), pair (V-Dual, V-Gen), quintet (R-R3M);
-        normalize: imagenet, or none for R3M (0-255); captions: read captions (off for language-free
-        models); features: read the cached LM features."""
+    def __init__(self, manifests: str = "manifests", shards: str = "shards", batch_size: int = 8,
+                 num_workers: int = 0, features: bool = True, validate: bool = True, seed: int = 0,
+                 frame_rule: str | None = None, preprocess: str | None = None):
+        """What the model determines (example kind, alpha, resolution, captions, pixel scaling) comes
+        from `connect()`, which the training module calls in its `setup`. `features`: read
+        the frozen LM's cached features (`pipeline embed`) where the model uses them, instead of
+        running the LM every step. `frame_rule` (paper | reference) and `preprocess` (v2 | v1): what
+        the recipe requires of the index and the shards (checked against what those stages recorded;
+        None accepts either)."""
         super().__init__()
         self.save_hyperparameters()
-        self.transform = Transform(resolution, normalize)
+        self.needs: DataNeeds | None = None
         self._resume: tuple[int, int] | None = None     # (epoch, examples consumed per rank)
 
+    def connect(self, needs: DataNeeds) -> None:
+        self.needs = needs
+        self.transform = Transform(needs.resolution, needs.normalize)
+        manifests = Path(self.hparams.manifests)
+        if self.use_features:
+            check_features(manifests, needs)
+        rule, pre = self.hparams.frame_rule, self.hparams.preprocess
+        if rule is not None and (made := frame_rule_of(manifests)) != rule:
+            raise RunError(f"{index_dir(manifests)} was drawn with the {made!r} frame rule, the recipe needs "
+                           f"{rule!r}: rebuild it with `python -m pipeline index --mode {rule}` (index.mode in "
+                           f"params.yaml)")
+        if pre is not None and (made := preprocess_of(manifests)["preprocess"]) != pre:
+            raise RunError(f"{self.hparams.shards} holds {made!r}-preprocessed frames, the recipe needs {pre!r}: "
+                           f"decode again with `python -m pipeline decode --preprocess {pre}` (decode.preprocess "
+                           f"in params.yaml)")
+
+    @property
+    def use_features(self) -> bool:
+        return bool(self.hparams.features and self.needs.features)
+
+    def _need(self) -> DataNeeds:
+        if self.needs is None:
+            raise RunError("PretrainData has no model settings: call connect(module.data_needs) (the training "
+                           "module does so in its setup)")
+        return self.needs
+
     def _dataset(self, epoch: int) -> EpochDataset:
-        h = self.hparams
+        h, n = self.hparams, self._need()
         index = Path(h.manifests) / "index" / (f"epoch-{epoch:03d}.parquet" if epoch >= 0 else "validation.parquet")
         if not index.is_file():
-            raise FileNotFoundError(f"{index} is missing: the index stage wrote fewer epochs than training asks "
-                                    f"for (raise index.epochs in params.yaml or lower max_epochs)")
-        return EpochDataset(h.manifests, h.shards, epoch, h.kind, self.transform, h.captions,
-                            h.features and h.captions, h.alpha, (h.resolution // h.patch) ** 2, h.seed)
+            raise RunError(f"{index} is missing: the index stage wrote fewer epochs than training asks "
+                           f"for (raise index.epochs in params.yaml or lower trainer.max_epochs)")
+        return EpochDataset(h.manifests, h.shards, epoch, n.kind, self.transform, n.captions,
+                            self.use_features, n.alpha, n.n_patches, h.seed)
 
     def _loader(self, ds: EpochDataset, train: bool, start: int = 0) -> DataLoader:
         t = self.trainer
@@ -52,23 +85,30 @@ class PretrainData(L.LightningDataModule):
         ds = self._dataset(epoch)
         world = self.trainer.world_size if self.trainer is not None else 1
         if len(ds) // world < self.hparams.batch_size:
-            raise ValueError(f"epoch {epoch} has {len(ds)} {self.hparams.kind} examples ({len(ds) // world} per "
-                             f"rank), fewer than data.batch_size={self.hparams.batch_size}: not one full batch "
-                             f"(the last partial batch is dropped); lower the batch size or use more clips")
+            raise RunError(f"epoch {epoch} has {len(ds)} {self.needs.kind} examples ({len(ds) // world} per "
+                           f"rank), fewer than data.batch_size={self.hparams.batch_size}: not one full batch "
+                           f"(the last partial batch is dropped); lower the batch size or use more clips")
         return self._loader(ds, train=True, start=start)
 
     def epoch_length(self) -> int:
         """Examples of this kind in one epoch (every epoch file has the same count)."""
-        return EpochIndex(self.hparams.manifests, 0).count(self.hparams.kind)
+        return EpochIndex(self.hparams.manifests, 0).count(self._need().kind)
 
     def state_dict(self) -> dict:
         t = self.trainer
-        # checkpoints are written from on_train_batch_end, after "processed" and before "completed" counts
-        done = t.fit_loop.epoch_loop.batch_progress.current.processed if t is not None else 0
-        return {"epoch": t.current_epoch if t is not None else 0, "consumed": done * self.hparams.batch_size}
+        if t is None:
+            return {"epoch": 0, "consumed": 0, "finished": False}
+        # checkpoints are written from on_train_batch_end (after "processed" counts the batch) or at the
+        # epoch's end; an epoch is finished once its last batch is processed
+        done = t.fit_loop.epoch_loop.batch_progress.current.processed
+        return {"epoch": t.current_epoch, "consumed": done * self.hparams.batch_size,
+                "finished": done >= t.num_training_batches}
 
     def load_state_dict(self, state: dict) -> None:
-        self._resume = (state["epoch"], state["consumed"])
+        """Resume at the next unseen example, or at the next epoch's first when the epoch was finished
+        (end-of-epoch checkpoints and last.ckpt)."""
+        epoch, consumed = state["epoch"], state["consumed"]
+        self._resume = (epoch + 1, 0) if state.get("finished") else (epoch, consumed)
 
     def val_dataloader(self):
         return self._loader(self._dataset(-1), train=False) if self.hparams.validate else []

@@ -16,27 +16,45 @@ from lightning.pytorch.loggers import CSVLogger
 import torch
 
 import models
+import models.config
+from pipeline.io import write_bytes
+from .needs import DataNeeds, RunError, data_needs
 from .optim import make_optimizer, param_groups, scaled_lr, warmup_cosine
 
 
 class PretrainModule(L.LightningModule):
-    def __init__(self, model: str = "v-cond", size: str = "tiny", language: str = "minilm",
-                 resolution: int = 224, base_lr: float = 1.5e-4, min_lr: float = 0.0, lr: float | None = None,
-                 warmup_epochs: float = 20, max_epochs: int = 400, weight_decay: float = 0.05,
-                 betas: tuple[float, float] = (0.9, 0.95), optimizer: str = "adamw", schedule: str = "cosine",
-                 decay_tokens: bool = False, effective_batch: int | None = None, export_dir: str | None = None,
-                 metrics_file: str | None = None, seed: int = 0, compile: bool = False):
-        """`lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam, schedule cosine (ViT) or
-        constant (RN50)). `effective_batch` defaults to batch x devices x accumulation. `compile`
-        compiles the transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU):
-        10-25 % off a ViT-S Voltron step for seconds of compile time (on by default in the paper
-        recipes of the Voltron-block models; ViT-block models gain little: benchmarks/model_step_time.py)."""
+    def __init__(self, model: str = "v-cond", base_lr: float = 1.5e-4, min_lr: float = 0.0, lr: float | None = None,
+                 warmup_epochs: float = 20, weight_decay: float = 0.05, betas: tuple[float, float] = (0.9, 0.95),
+                 optimizer: str = "adamw", schedule: str = "cosine", decay_tokens: bool = False,
+                 effective_batch: int | None = None, export_dir: str | None = None, metrics_file: str | None = None,
+                 seed: int = 0, compile: bool = False, **config):
+        """`model` names a preset (`models.PRESETS`); every `ModelConfig` field can override it
+        (`config`, e.g. mask_ratio=0.5; LightningCLI: `--model.mask_ratio 0.5`) and the exported
+        config.json records the result. `lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam,
+        schedule cosine (ViT) or constant (RN50)). `effective_batch` defaults to batch x devices x
+        accumulation. The schedule's length is the trainer's max_epochs. `compile` compiles the
+        transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU): 10-25 % off a ViT-S
+        Voltron step (benchmarks/model_step_time.py)."""
         super().__init__()
         self.save_hyperparameters()
-        self.net = models.build(models.preset(model, size=size, language=language, resolution=resolution))
+        self.cfg = models.config.overridden(model, models.config.Overrides(**config))
+        self.net = models.build(self.cfg)
         if compile:
             models.compile_blocks(self.net)
         self._t0 = None
+        self.steps_this_fit = 0
+
+    @property
+    def data_needs(self) -> DataNeeds:
+        lm = getattr(self.net, "lm", None)
+        return data_needs(self.cfg, lm.dim if lm is not None else None)
+
+    def setup(self, stage: str) -> None:
+        """The data module reads what this model needs (kind, alpha, resolution, language, ...)."""
+        dm = self.trainer.datamodule if self.trainer is not None else None
+        if hasattr(dm, "connect"):
+            dm.connect(self.data_needs)
+        self.steps_this_fit = 0
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         return self.net(batch)
@@ -52,6 +70,7 @@ class PretrainModule(L.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         out = self.net(batch, generator=self._generator())
+        self.steps_this_fit += 1
         n = batch["frames"].shape[0]
         self._log_terms(out, "train", n)
         self.log("train/lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False)
@@ -89,13 +108,15 @@ class PretrainModule(L.LightningModule):
         params = (param_groups(self.net, h.weight_decay, h.decay_tokens) if h.optimizer == "adamw"
                   else [p for p in self.net.parameters() if p.requires_grad])
         opt = make_optimizer(params, h.optimizer, peak, h.betas)
-        steps_per_epoch = self._steps_per_epoch()
+        steps_per_epoch, epochs = self._steps_per_epoch(), self.trainer.max_epochs
+        if h.schedule != "constant" and (epochs is None or epochs < 1):
+            raise RunError(f"the {h.schedule} schedule runs over trainer.max_epochs, which is {epochs}: set it")
 
         def factor(step: int) -> float:
             if h.schedule == "constant":
                 return 1.0
             t = (step + 1) / steps_per_epoch
-            return warmup_cosine(t, h.warmup_epochs, h.max_epochs, peak, h.min_lr) / peak
+            return warmup_cosine(t, h.warmup_epochs, epochs, peak, h.min_lr) / peak
 
         sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
@@ -111,5 +132,5 @@ class PretrainModule(L.LightningModule):
                      if k.endswith("_epoch") or k.startswith("val/")}
             path = Path(self.hparams.metrics_file)
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps({"model": self.hparams.model, "epochs": self.trainer.current_epoch,
-                                        "steps": self.global_step, **final}, indent=1) + "\n")
+            write_bytes(path, (json.dumps({"model": self.hparams.model, "epochs": self.trainer.current_epoch,
+                                           "steps": self.global_step, **final}, indent=1) + "\n").encode())

@@ -1,0 +1,89 @@
+"""`python -m train fit --config train/configs/<family>/<model>.yaml`: LightningCLI over
+`PretrainModule` and `PretrainData`, with the conventions that keep a recipe a few lines:
+
+- a recipe is read over the `base.yaml` of its folder (given first, so the recipe and the command
+  line override it);
+- `trainer.default_root_dir` is the run folder: the CSV and TensorBoard logs, the checkpoints
+  (`checkpoints/`, step-based ones in `checkpoints/steps/`), the export and `metrics.json` go there
+  unless a recipe names them;
+- a fit that trains no step or writes no export is an error (exit 2), as is any `RunError`.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningCLI
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+from .datamodule import PretrainData
+from .module import PretrainModule
+from .needs import RunError
+
+BASE = "base.yaml"
+DEFAULTS = {"reload_dataloaders_every_n_epochs": 1, "use_distributed_sampler": False, "accelerator": "cpu",
+            "devices": 1, "deterministic": True}
+
+
+def with_bases(args: list[str]) -> list[str]:
+    """Each `--config <folder>/<recipe>.yaml` preceded by `--config <folder>/base.yaml` where one exists."""
+    out, i = [], 0
+    while i < len(args):
+        a = args[i]
+        path = args[i + 1] if a == "--config" and i + 1 < len(args) else a[len("--config="):] \
+            if a.startswith("--config=") else None
+        if path is not None:
+            base = Path(path).parent / BASE
+            if Path(path).name != BASE and base.is_file():
+                out += ["--config", str(base)]
+            out += ["--config", path]
+            i += 2 if a == "--config" else 1
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _under(root: str | None, name: str) -> str | None:
+    return None if root is None else str(Path(root) / name)
+
+
+class PretrainCLI(LightningCLI):
+    def add_arguments_to_parser(self, parser) -> None:
+        parser.link_arguments("trainer.default_root_dir", "model.export_dir", compute_fn=lambda r: _under(r, "export"))
+        parser.link_arguments("trainer.default_root_dir", "model.metrics_file",
+                              compute_fn=lambda r: _under(r, "metrics.json"))
+
+    def instantiate_trainer(self, **kwargs):
+        cfg = self._get(self.config_init, "trainer", default={})
+        root = cfg.get("default_root_dir")
+        if root is not None:
+            if cfg.get("logger") is None:                 # CSV feeds `dvc plots`; version "" keeps one folder
+                kwargs["logger"] = [CSVLogger(root, name="csv", version=""),
+                                    TensorBoardLogger(root, name="tensorboard", version="")]
+            for cb in cfg.get("callbacks") or []:
+                if isinstance(cb, ModelCheckpoint) and cb.dirpath is None:
+                    steps = getattr(cb, "_every_n_train_steps", 0) > 0
+                    cb.dirpath = str(Path(root).resolve() / "checkpoints" / ("steps" if steps else ""))
+        return super().instantiate_trainer(**kwargs)
+
+    def after_fit(self) -> None:
+        t, m = self.trainer, self.model
+        if m.steps_this_fit == 0:
+            raise RunError(f"fit ended without training a step (at global step {t.global_step}, epoch "
+                           f"{t.current_epoch} of trainer.max_epochs={t.max_epochs}: a finished run's checkpoint?)")
+        export = m.hparams.export_dir
+        if export and not (Path(export) / "model.safetensors").is_file():
+            raise RunError(f"fit ended without writing its export {export}/model.safetensors")
+
+
+def main(args: list[str] | None = None) -> None:
+    if args is None:                     # LightningCLI warns when it gets both args and sys.argv
+        sys.argv[1:] = with_bases(sys.argv[1:])
+    try:
+        PretrainCLI(PretrainModule, PretrainData, args=None if args is None else with_bases(args),
+                    save_config_kwargs={"overwrite": True}, trainer_defaults=DEFAULTS)
+    except RunError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
