@@ -73,8 +73,8 @@ class PretrainCLI(LightningCLI):
         if m.steps_this_fit == 0:
             raise RunError(f"fit ended without training a step (at global step {t.global_step}, epoch "
                            f"{t.current_epoch} of trainer.max_epochs={t.max_epochs}: a finished run's checkpoint?)")
-        export = m.hparams.export_dir
-        if export and not (Path(export) / "model.safetensors").is_file():
+        export = m.hparams.export_dir                   # written by rank 0 only
+        if export and t.is_global_zero and not (Path(export) / "model.safetensors").is_file():
             raise RunError(f"fit ended without writing its export {export}/model.safetensors")
 
 

@@ -2,8 +2,9 @@
 # the reference code's frame rule, its v1 frame preprocessing, weight decay on every >= 2-D tensor and
 # its losses and masks (reference_compat), on the paper's scale. Each <model>.yaml is read over this file.
 # First point params.yaml at the real data (data.root, index.epochs: 400, embed.language: distilbert,
-# index.mode: reference, decode.preprocess: v1, decode.resolution: 224) and run `dvc repro embed`. Keep
-# data.batch_size x trainer.devices x trainer.num_nodes x trainer.accumulate_grad_batches = 1024.
+# index.mode: reference, decode.preprocess: v1, decode.resolution: 224, decode.quality: 95) and run
+# `dvc repro embed`. Keep data.batch_size x trainer.devices x trainer.num_nodes x
+# trainer.accumulate_grad_batches = 1024.
 seed_everything: 21
 model:
   size: small
