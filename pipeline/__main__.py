@@ -29,6 +29,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--clips", type=int, default=240)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tasks", default=None, metavar="SET|a,b,...",
+                   help="task set (sample, claims) or comma list of Meta-World tasks; default: sample")
+    p.add_argument("--cameras", default=None, metavar="SET|x,y,...",
+                   help="camera set (sample, claims) or comma list of cameras; default: sample")
     _common(p, part=False)
 
     p = sub.add_parser("ingest", help="labels + probe every video -> clips.parquet, rejects.parquet")
@@ -84,7 +88,7 @@ def parser() -> argparse.ArgumentParser:
 def run(a: argparse.Namespace) -> None:
     if a.stage == "sample":
         from .sample import generate
-        s = generate(a.out, clips=a.clips, seed=a.seed, workers=a.workers)
+        s = generate(a.out, clips=a.clips, seed=a.seed, workers=a.workers, tasks=a.tasks, cameras=a.cameras)
         print(f"sample: {s['clips']} clips ({s['splits']}), {len(s['tasks'])} tasks, {len(s['cameras'])} cameras, "
               f"{len(s['templates'])} templates, {s['frames']} frames, {s['megabytes']} MB in {s['seconds']} s "
               f"-> {s['out']}")

@@ -22,7 +22,7 @@ import numpy as np
 
 from . import captions
 from .files import write_json, write_webm
-from .plan import CAMERAS, HEIGHT, TASKS, ClipSpec, make_specs
+from .plan import HEIGHT, MAX_WIDTH, ClipSpec, make_specs, resolve_cameras, resolve_tasks
 
 VIDEO_DIR = "20bn-something-something-v2"
 MARKER = ".voltron-sample"      # marks a folder this generator may overwrite
@@ -44,12 +44,18 @@ class ClipResult:
     bytes: int
 
 
-def generate(out: str | os.PathLike, clips: int = 240, seed: int = 0, workers: int = 2) -> dict:
-    """Write the sample dataset to `out`; return a summary dict (clips per split, per task, per camera, total frames, seconds)."""
+def generate(out: str | os.PathLike, clips: int = 240, seed: int = 0, workers: int = 2,
+             tasks=None, cameras=None) -> dict:
+    """Write the sample dataset to `out`; return a summary dict (clips per split, per task, per camera, total frames, seconds).
+
+    `tasks` / `cameras`: a set name (`plan.TASK_SETS`, `plan.CAMERA_SETS`), a comma list or a
+    sequence of names; None is the `sample` set, whose output is what every earlier run wrote.
+    """
     for name, value, low in (("clips", clips, 1), ("workers", workers, 1), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     clips, seed, workers = int(clips), int(seed), int(workers)
+    tasks, cameras = resolve_tasks(tasks), resolve_cameras(cameras)    # bad names fail before any write
     start = time.perf_counter()
     out = Path(out)
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
@@ -61,7 +67,7 @@ def generate(out: str | os.PathLike, clips: int = 240, seed: int = 0, workers: i
     for name in (*SPLITS, "labels"):
         listing_path(out, name).unlink(missing_ok=True)
 
-    specs = make_specs(clips, seed)
+    specs = make_specs(clips, seed, tasks, cameras)
     results = _render_all(specs, video_dir, workers)
 
     listings: dict[str, list[dict]] = {s: [] for s in SPLITS}
@@ -73,7 +79,7 @@ def generate(out: str | os.PathLike, clips: int = 240, seed: int = 0, workers: i
         listings[spec.split].append(item)
     for split in ("test", "validation", "train"):
         write_json(listing_path(out, split), listings[split])
-    write_json(listing_path(out, "labels"), captions.class_ids(TASKS))
+    write_json(listing_path(out, "labels"), captions.class_ids(tasks))
 
     return {
         "out": str(out), "clips": clips, "seed": seed, "workers": workers,
@@ -106,7 +112,7 @@ def _render_all(specs: list[ClipSpec], video_dir: Path, workers: int) -> list[Cl
 def _task_runs(specs: list[ClipSpec], workers: int) -> list[list[ClipSpec]]:
     """Clips grouped by task, each task's clips cut into about `workers` runs (longest work first)."""
     runs = []
-    for task in TASKS:
+    for task in dict.fromkeys(s.task for s in specs):     # tasks in plan order
         group = [s for s in specs if s.task == task]
         size = max(1, math.ceil(len(group) / workers))
         runs += [group[i:i + size] for i in range(0, len(group), size)]
@@ -130,7 +136,7 @@ def _render_run(run: list[ClipSpec], video_dir: Path) -> list[ClipResult]:
 
     if _SIM is None or _SIM.task != run[0].task:
         _drop_sim()
-        _SIM = TaskSim(run[0].task, HEIGHT, max(CAMERAS.values()))
+        _SIM = TaskSim(run[0].task, HEIGHT, MAX_WIDTH)
     return [_render_clip(_SIM, spec, video_dir) for spec in run]
 
 

@@ -3,6 +3,10 @@
 Everything random in the dataset comes from `numpy.random.SeedSequence` streams keyed by the run seed
 and, per clip, by the clip index, so a clip's content depends only on (seed, index): never on how
 many workers render it or in which order.
+
+A run renders one task set and one camera set (`resolve_tasks`, `resolve_cameras`): by default the
+`sample` sets, which every earlier run used; `claims` is a larger set whose tasks and cameras no
+evaluation uses, so pretraining on it measures transfer to unseen scenes and viewpoints.
 """
 from __future__ import annotations
 
@@ -23,6 +27,37 @@ TASKS: tuple[str, ...] = (
 #: real release's, including its odd 427 (VP9 stores the chroma planes rounded up).
 CAMERAS: dict[str, int] = {"corner": 427, "corner3": 320, "corner4": 360}
 HEIGHT = 240
+
+#: Every camera a run may name, with its width (one per camera, so a camera looks the same in every
+#: set). Only Meta-World's fixed cameras: behindGripper and gripperPOV ride on the hand, which hides
+#: the object being handled and makes "from left to right" captions ill-defined. corner* are mounted
+#: rolled by 180 degrees and topview is not (`render.ROLLED_CAMERAS`).
+CAMERA_WIDTHS: dict[str, int] = {**CAMERAS, "corner2": 427, "topview": 320}
+MAX_WIDTH = max(CAMERA_WIDTHS.values())     # every renderer's buffer width, whatever the cameras
+
+#: Meta-World v3 tasks that no evaluation uses (eval/control, eval/imitate, eval/intent), nor any
+#: task of the same scene family: drawer-*, faucet-*, button-press*, coffee-* (coffee-button and
+#: coffee-push are evaluated), assembly/disassemble, bin-picking, hammer. Each expert succeeds within
+#: rollout.MAX_SUCCESS_STEPS on >= 87% of seeded resets. Left out: push-back (75%: about one clip in a
+#: thousand would fail all rollout.MAX_ATTEMPTS resets and stop the run), reach and reach-wall (they
+#: move no object, so no Sth-Sth caption fits).
+CLAIMS_TASKS: tuple[str, ...] = (
+    "basketball", "box-close", "dial-turn", "door-close", "door-lock", "door-open", "door-unlock",
+    "hand-insert", "handle-press", "handle-press-side", "handle-pull", "handle-pull-side", "lever-pull",
+    "peg-insert-side", "peg-unplug-side", "pick-out-of-hole", "pick-place", "pick-place-wall",
+    "plate-slide", "plate-slide-back", "plate-slide-back-side", "plate-slide-side", "push", "push-wall",
+    "shelf-place", "soccer", "stick-pull", "stick-push", "sweep", "sweep-into", "window-close",
+    "window-open",
+)
+
+#: Named sets for ``--tasks`` / ``--cameras``. `claims` cameras: no evaluation renders corner3 (they
+#: use corner, corner4 and topview); it looks down from high on the right. corner2 is not in it: no
+#: evaluation names it, but it looks along corner4's axis from 0.73 m further back, the same view.
+TASK_SETS: dict[str, tuple[str, ...]] = {"sample": TASKS, "claims": CLAIMS_TASKS}
+CAMERA_SETS: dict[str, dict[str, int]] = {
+    "sample": CAMERAS,
+    "claims": {c: CAMERA_WIDTHS[c] for c in ("corner3",)},
+}
 
 #: Real Sth-Sth-v2 ids run from 1 to 220847; sample ids are drawn from the same range.
 ID_RANGE = 220847
@@ -46,15 +81,48 @@ class ClipSpec:
         return np.random.SeedSequence([self.seed, CLIP, self.index])
 
 
-def plan_clips(clips: int) -> list[tuple[str, str]]:
+def _names(kind: str, spec, sets: dict, known) -> list[str]:
+    """A set name, or a comma list / sequence of distinct known names, as a list of names."""
+    if isinstance(spec, str) and spec in sets:
+        return list(sets[spec])
+    names = [n.strip() for n in spec.split(",") if n.strip()] if isinstance(spec, str) else list(spec)
+    if not names:
+        raise ValueError(f"no {kind} named in {spec!r}")
+    for i, name in enumerate(names):
+        if name not in known:
+            raise ValueError(f"unknown {kind} {name!r}: not a {kind} set ({', '.join(sets)}) "
+                             f"nor one of the {len(known)} {kind}s known to pipeline/sample")
+        if name in names[:i]:
+            raise ValueError(f"{kind} {name!r} is named twice")
+    return names
+
+
+def resolve_tasks(tasks=None) -> tuple[str, ...]:
+    """None (the `sample` set), a set name, a comma list or a sequence of tasks -> the tasks, in order.
+
+    Any task with captions may be named (every one has a scripted expert; tests check it).
+    """
+    return TASKS if tasks is None else tuple(_names("task", tasks, TASK_SETS, CAPTIONS))
+
+
+def resolve_cameras(cameras=None) -> dict[str, int]:
+    """None (the `sample` set), a set name, a comma list or a sequence of cameras -> camera: width."""
+    if cameras is None:
+        return CAMERAS
+    return {c: CAMERA_WIDTHS[c] for c in _names("camera", cameras, CAMERA_SETS, CAMERA_WIDTHS)}
+
+
+def plan_clips(clips: int, tasks=None, cameras=None) -> list[tuple[str, str]]:
     """(task, camera) of clips 0..clips-1: tasks round-robin, cameras rotating so each task gets each camera.
 
-    Clip i is task i mod T with camera (i + i // T) mod C, so any T consecutive clips cover every task
-    and every task is seen from every camera about equally often (7/7/6 of 20 at the default 240).
+    Clip i is task i mod T with camera (i mod T + i // T) mod C: each round of T clips covers every task
+    and shifts every task to the next camera, so it is seen from every camera about equally often
+    (7/7/6 of 20 at the default 240). Where C divides T (3 and the sample set's 12) this equals
+    (i + i // T) mod C, the plan of earlier runs, which elsewhere can pin a task to one camera.
     """
-    cams = list(CAMERAS)
-    n = len(TASKS)
-    return [(TASKS[i % n], cams[(i + i // n) % len(cams)]) for i in range(clips)]
+    tasks, cams = resolve_tasks(tasks), list(resolve_cameras(cameras))
+    n = len(tasks)
+    return [(tasks[i % n], cams[(i % n + i // n) % len(cams)]) for i in range(clips)]
 
 
 def draw_ids(clips: int, seed: int) -> list[str]:
@@ -78,17 +146,19 @@ def draw_splits(clips: int, seed: int) -> list[str]:
     return splits
 
 
-def make_specs(clips: int, seed: int) -> list[ClipSpec]:
+def make_specs(clips: int, seed: int, tasks=None, cameras=None) -> list[ClipSpec]:
     """The full plan of a run, in clip order."""
     ids, splits = draw_ids(clips, seed), draw_splits(clips, seed)
-    return [ClipSpec(i, task, cam, CAMERAS[cam], ids[i], splits[i], seed)
-            for i, (task, cam) in enumerate(plan_clips(clips))]
+    widths = resolve_cameras(cameras)
+    return [ClipSpec(i, task, cam, widths[cam], ids[i], splits[i], seed)
+            for i, (task, cam) in enumerate(plan_clips(clips, tasks, cameras))]
 
 
-def coverage(clips: int) -> dict[str, Counter]:
+def coverage(clips: int, tasks=None, cameras=None) -> dict[str, Counter]:
     """How many clips of each task and camera a run of `clips` has (no rendering)."""
-    plan = plan_clips(clips)
+    plan = plan_clips(clips, tasks, cameras)
     return {"tasks": Counter(t for t, _ in plan), "cameras": Counter(c for _, c in plan)}
 
 
-assert set(TASKS) <= set(CAPTIONS), "every task needs captions"
+assert all(set(s) <= set(CAPTIONS) for s in TASK_SETS.values()), "every task needs captions"
+assert all(set(s) <= set(CAMERA_WIDTHS) for s in CAMERA_SETS.values())

@@ -11,7 +11,10 @@ per task and the viewport, not the context, changes with the width.
 Meta-World's ``corner*`` cameras are mounted rolled by 180 degrees (their image "up" points at the
 floor). Turning the image by 180 degrees gives the upright view a person at that spot would see; a
 vertical flip alone would give a mirror image, swapping left and right (which Sth-Sth captions
-such as "Pushing something from left to right" depend on).
+such as "Pushing something from left to right" depend on). The renderer decides from the camera's
+pose (`is_rolled`), so any camera comes out upright; `ROLLED_CAMERAS` states the outcome for
+Meta-World's cameras (tests check the two agree): corner, corner2, corner3 and corner4 are turned,
+topview, behindGripper and gripperPOV are already upright.
 """
 from __future__ import annotations
 
@@ -19,6 +22,10 @@ import math
 
 import mujoco
 import numpy as np
+
+
+#: Meta-World's cameras whose raw image is upside down, so `render` turns it by 180 degrees.
+ROLLED_CAMERAS = frozenset({"corner", "corner2", "corner3", "corner4"})
 
 
 class CameraRenderer:

@@ -36,9 +36,13 @@ def first_frame_at_or_after(step: int) -> int:
     return -(-step * FPS // SIM_HZ)
 
 
+#: Experts whose class name does not follow their task's name.
+POLICY_NAMES = {"peg-insert-side": "SawyerPegInsertionSideV3Policy"}
+
+
 def policy_class_name(task: str) -> str:
     """'button-press-topdown' -> 'SawyerButtonPressTopdownV3Policy'."""
-    return "Sawyer" + "".join(w.capitalize() for w in task.split("-")) + "V3Policy"
+    return POLICY_NAMES.get(task) or "Sawyer" + "".join(w.capitalize() for w in task.split("-")) + "V3Policy"
 
 
 class TaskSim:
