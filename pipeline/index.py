@@ -12,7 +12,6 @@ for a model is row `position == k` of its kind. `validation.parquet` is the same
 from __future__ import annotations
 
 import json
-
 import re
 from dataclasses import dataclass
 from functools import partial
@@ -20,11 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pyarrow.compute as pc
 
 from .io import clear_stale_tmp, read_parquet, write_parquet
-from .manifest import clips_path, decode_rejects_path, frames_path, index_dir
+from .manifest import clips_path, decode_rejects_path, frames_path, index_dir, schema_record
 from .parts import Part, parallel_map
 from .sampling import MODES, quintets
 
@@ -42,7 +40,8 @@ class Clips:
 
 
 def epoch_name(e: int) -> str:
-    return f"epoch-{e:03d}.parquet"
+    """Epoch e's index file; epoch -1 is the validation epoch."""
+    return "validation.parquet" if e == -1 else f"epoch-{e:03d}.parquet"
 
 
 def decoded_clips(manifests: Path, split: str) -> Clips:
@@ -88,8 +87,8 @@ def record(mode: str, seed: int) -> dict[str, str]:
 
 def frame_rule_of(manifests: Path) -> str | None:
     """The frame rule (`mode`) the index of `manifests` was drawn with (None: not recorded)."""
-    meta = pq.read_schema(index_dir(Path(manifests)) / epoch_name(0)).metadata or {}
-    return json.loads(meta[b"index"])["mode"] if b"index" in meta else None
+    rec = schema_record(index_dir(Path(manifests)) / epoch_name(0), "index")
+    return None if rec is None else rec["mode"]
 
 
 def _write_epoch(epoch: int, clips: Clips, out: Path, seed: int, mode: str) -> None:
@@ -117,8 +116,8 @@ def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", va
         val = decoded_clips(manifests, "validation")
         val = Clips(val.ids[:val_clips], val.n_frames[:val_clips])
         rng = np.random.default_rng(np.random.SeedSequence([seed, VALIDATION_STREAM]))
-        clear_stale_tmp(out / "validation.parquet")
-        write_parquet(out / "validation.parquet", examples(rng, val, -1, mode), record(mode, seed))
+        clear_stale_tmp(out / epoch_name(-1))
+        write_parquet(out / epoch_name(-1), examples(rng, val, -1, mode), record(mode, seed))
         for p in out.iterdir():                      # epochs left over from a run with more epochs
             if (m := EPOCH_RE.match(p.name)) and int(m.group(1)) >= epochs:
                 p.unlink()

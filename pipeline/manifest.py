@@ -52,7 +52,12 @@ def parts_dir(manifests: Path, stage: str) -> Path:
     return Path(manifests) / ".parts" / stage
 
 
+def schema_record(path: Path, key: str) -> dict | None:
+    """The JSON record a stage wrote under `key` in a Parquet file's schema metadata (None: none)."""
+    meta = pq.read_schema(path).metadata or {}
+    return json.loads(meta[key.encode()]) if key.encode() in meta else None
+
+
 def preprocess_of(manifests: Path) -> dict:
     """The frame preprocessing that produced `frames.parquet`: the v1 record, or {"preprocess": "v2"}."""
-    meta = pq.read_schema(frames_path(Path(manifests))).metadata or {}
-    return json.loads(meta[b"decode"]) if b"decode" in meta else {"preprocess": "v2"}
+    return schema_record(frames_path(Path(manifests)), "decode") or {"preprocess": "v2"}

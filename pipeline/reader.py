@@ -36,8 +36,7 @@ class EpochIndex:
     """The examples of one epoch file (`epoch=-1` reads the validation index)."""
 
     def __init__(self, manifests: str | Path, epoch: int):
-        name = "validation.parquet" if epoch == -1 else epoch_name(epoch)
-        t = read_parquet(index_dir(Path(manifests)) / name)
+        t = read_parquet(index_dir(Path(manifests)) / epoch_name(epoch))
         self.epoch = epoch
         kinds = t.column("kind").to_numpy(zero_copy_only=False)
         self._ids = t.column("id").to_numpy(zero_copy_only=False)

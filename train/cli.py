@@ -30,18 +30,17 @@ def with_bases(args: list[str]) -> list[str]:
     """Each `--config <folder>/<recipe>.yaml` preceded by `--config <folder>/base.yaml` where one exists."""
     out, i = [], 0
     while i < len(args):
-        a = args[i]
-        path = args[i + 1] if a == "--config" and i + 1 < len(args) else a[len("--config="):] \
-            if a.startswith("--config=") else None
-        if path is not None:
-            base = Path(path).parent / BASE
-            if Path(path).name != BASE and base.is_file():
-                out += ["--config", str(base)]
-            out += ["--config", path]
-            i += 2 if a == "--config" else 1
+        if args[i] == "--config" and i + 1 < len(args):
+            path, i = args[i + 1], i + 2
+        elif args[i].startswith("--config="):
+            path, i = args[i][len("--config="):], i + 1
+        else:
+            out.append(args[i])
+            i += 1
             continue
-        out.append(a)
-        i += 1
+        base = Path(path).parent / BASE
+        out += ["--config", str(base)] if Path(path).name != BASE and base.is_file() else []
+        out += ["--config", path]
     return out
 
 

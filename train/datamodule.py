@@ -11,7 +11,7 @@ from pathlib import Path
 import lightning as L
 from torch.utils.data import DataLoader
 
-from pipeline.index import frame_rule_of
+from pipeline.index import epoch_name, frame_rule_of
 from pipeline.manifest import index_dir, preprocess_of
 from pipeline.reader import EpochIndex
 
@@ -63,7 +63,7 @@ class PretrainData(L.LightningDataModule):
 
     def _dataset(self, epoch: int) -> EpochDataset:
         h, n = self.hparams, self._need()
-        index = Path(h.manifests) / "index" / (f"epoch-{epoch:03d}.parquet" if epoch >= 0 else "validation.parquet")
+        index = index_dir(Path(h.manifests)) / epoch_name(epoch)
         if not index.is_file():
             raise RunError(f"{index} is missing: the index stage wrote fewer epochs than training asks "
                            f"for (raise index.epochs in params.yaml or lower trainer.max_epochs)")
