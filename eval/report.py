@@ -59,31 +59,31 @@ def load_rows(folder: Path) -> dict[str, dict]:
     return {r: rows[r] for r in order}
 
 
-def _pair(metric: dict) -> tuple:
-    if "values" in metric:
-        return np.asarray(metric["values"], dtype=np.float64)
-    return metric["num"], metric["den"]
+def paired_difference(a: dict, b: dict, metric: str) -> dict | None:
+    """mean(a) - mean(b) of `metric` for two rows' `items` on the same test groups, by the paired
+    bootstrap of eval/stats.py ({"mean", "ci95", "significant"}); None when the groups differ or a
+    row lacks the metric. Counts (num, den) and plain per-item values are both handled."""
+    if a["groups"] != b["groups"] or metric not in a["metrics"] or metric not in b["metrics"]:
+        return None
+    ma, mb = a["metrics"][metric], b["metrics"][metric]
+    if "values" in ma:
+        return stats.difference_values(np.asarray(ma["values"], dtype=np.float64),
+                                       np.asarray(mb["values"], dtype=np.float64))
+    return stats.difference((ma["num"], ma["den"]), (mb["num"], mb["den"]))
 
 
 def versus_random(rows: dict, metric: str) -> dict[str, dict]:
     """Paired bootstrap difference of each row from `random` on the headline metric."""
     if "random" not in rows:
         return {}
-    ref = rows["random"]["items"]
-    out = {}
-    for name, row in rows.items():
-        items = row["items"]
-        if name == "random" or items["groups"] != ref["groups"] or metric not in items["metrics"]:
-            continue
-        a, b = _pair(items["metrics"][metric]), _pair(ref["metrics"][metric])
-        out[name] = (stats.difference_values(a, b) if isinstance(a, np.ndarray) else stats.difference(a, b))
-    return out
+    diffs = {name: paired_difference(row["items"], rows["random"]["items"], metric)
+             for name, row in rows.items() if name != "random"}
+    return {name: d for name, d in diffs.items() if d is not None}
 
 
 def _cell(m: dict) -> str:
     if m["mean"] is None or None in m["ci95"]:
         return "–" if m["mean"] is None else f"{m['mean']:.3f}"
-        return "–"
     return f"{m['mean']:.3f} [{m['ci95'][0]:.3f}, {m['ci95'][1]:.3f}]"
 
 

@@ -135,8 +135,13 @@ def test_cli_writes_metrics_and_details(demos, tmp_path, capsys):
     assert main(argv[:-2] + ["--resolution", "32", "--out", str(out)]) == 2         # demos are 64 px
     assert "pass --resolution 64" in capsys.readouterr().err
     lang = tmp_path / "lang"
-    assert main([*argv[:1], "random", *argv[2:-2], "--seeds", "0", "--language", "--out", str(lang)]) == 0
-    assert json.loads((lang / "details.json").read_text())["language"] == "task-instruction"
+    assert main([*argv[:1], "random", *argv[2:-2], "--seeds", "0", "--language", "--extractor", "mean",
+                 "--out", str(lang)]) == 0
+    lang_details = json.loads((lang / "details.json").read_text())
+    assert lang_details["language"] == "task-instruction" and lang_details["config"]["extractor"] == "mean"
+    capsys.readouterr()
+    assert main([*argv[:1], "random", *argv[2:-2], "--seeds", "0", "--extractor", "cls", "--out", str(lang)]) == 2
+    assert "CLS token" in capsys.readouterr().err        # the random V-Cond has none: the extractor reached the pooler
 
 
 def test_kitchen_without_gymnasium_robotics_says_what_to_install(tmp_path, capsys, monkeypatch):

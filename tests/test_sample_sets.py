@@ -56,7 +56,7 @@ def test_sets_resolve_and_sample_is_the_default():
     assert resolve_tasks() == resolve_tasks("sample") == TASK_SETS["sample"] == TASKS
     assert resolve_cameras() == resolve_cameras("sample") == CAMERA_SETS["sample"] == CAMERAS
     assert resolve_tasks("claims") == CLAIMS_TASKS and len(CLAIMS_TASKS) >= 12
-    assert resolve_cameras("claims") == CAMERA_SETS["claims"] and len(CAMERA_SETS["claims"]) >= 1
+    assert resolve_cameras("claims") == CAMERA_SETS["claims"] and len(CAMERA_SETS["claims"]) > len(CAMERAS)
     assert resolve_tasks(" push ,door-open") == resolve_tasks(["push", "door-open"]) == ("push", "door-open")
     assert list(resolve_cameras("corner3,corner2")) == ["corner3", "corner2"]
     assert make_specs(240, 0, "sample", "sample") == make_specs(240, 0)
@@ -69,6 +69,7 @@ def test_sets_resolve_and_sample_is_the_default():
 @pytest.mark.parametrize("tasks, cameras, word", [("nope", None, "unknown task 'nope'"),
                                                   ("push,nope", None, "unknown task 'nope'"),
                                                   (None, "gripperPOV", "unknown camera 'gripperPOV'"),
+                                                  (None, "corner3,orbit-45", "unknown camera 'orbit-45'"),
                                                   ("push,push", None, "'push' is named twice"),
                                                   (",", None, "no task named")])
 def test_bad_names_exit_2_with_one_line(tmp_path, capsys, tasks, cameras, word):
@@ -114,7 +115,7 @@ def test_rolled_camera_table_matches_the_poses():
     import mujoco
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
-    from pipeline.sample.render import ROLLED_CAMERAS, is_rolled
+    from pipeline.sample.render import ORBIT_CAMERAS, ROLLED_CAMERAS, is_rolled
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -122,7 +123,7 @@ def test_rolled_camera_table_matches_the_poses():
         env.reset()
     try:
         names = [mujoco.mj_id2name(env.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(env.model.ncam)]
-        assert set(CAMERA_WIDTHS) <= set(names) and ROLLED_CAMERAS <= set(names)
+        assert set(CAMERA_WIDTHS) - set(ORBIT_CAMERAS) <= set(names) and ROLLED_CAMERAS <= set(names)
         assert {c for c in names if is_rolled(env.data, c)} == ROLLED_CAMERAS
     finally:
         env.close()
@@ -132,12 +133,13 @@ def test_rolled_camera_table_matches_the_poses():
 
 def test_tiny_claims_run_renders(tmp_path, capsys):
     out = tmp_path / "claims"
-    assert main(["sample", "--out", str(out), "--clips", "3", "--seed", "1", "--workers", "1",
+    n = len(CAMERA_SETS["claims"])                                  # one clip per camera
+    assert main(["sample", "--out", str(out), "--clips", str(n), "--seed", "1", "--workers", "1",
                  "--tasks", "claims", "--cameras", "claims"]) == 0
-    assert "3 clips" in capsys.readouterr().out
+    assert f"{n} clips" in capsys.readouterr().out
     labels = json.loads(listing_path(out, "labels").read_text(encoding="utf-8"))
     assert labels == class_ids(CLAIMS_TASKS)
-    specs = make_specs(3, 1, "claims", "claims")
+    specs = make_specs(n, 1, "claims", "claims")
     assert {s.camera for s in specs} == set(CAMERA_SETS["claims"])
     for spec in specs:
         with av.open(str(out / VIDEO_DIR / f"{spec.id}.webm")) as c:

@@ -177,3 +177,21 @@ def test_connect_is_required_before_data_is_read(data):
     m, s = data
     with pytest.raises(RunError, match="connect"):
         PretrainData(str(m), str(s)).train_dataloader()
+
+
+def test_export_init_keeps_the_weights_before_the_first_step_also_on_resume(data, tmp_path):
+    import lightning as L
+    import torch
+
+    import models
+    m, s = data
+    main(args(m, s, tmp_path / "full", "v-cond", "--model.export_init", "true"))
+    init, _ = models.load(tmp_path / "full" / "init")
+    L.seed_everything(21)                           # the recipe's seed_everything, then the module is built
+    fresh = PretrainModule(model="v-cond", size="tiny", resolution=64).net.state_dict()
+    assert all(torch.equal(v, fresh[k]) for k, v in init.state_dict().items())
+    trained, _ = models.load(tmp_path / "full" / "export")
+    assert not all(torch.equal(v, init.state_dict()[k]) for k, v in trained.state_dict().items())
+    main(args(m, s, tmp_path / "resumed", "v-cond", "--model.export_init", "true",
+              "--ckpt_path", str(tmp_path / "full/checkpoints/epoch=0-step=12.ckpt")))
+    assert (tmp_path / "resumed/init/model.safetensors").read_bytes() == (tmp_path / "full/init/model.safetensors").read_bytes()

@@ -27,14 +27,16 @@ class PretrainModule(L.LightningModule):
                  warmup_epochs: float = 20, weight_decay: float = 0.05, betas: tuple[float, float] = (0.9, 0.95),
                  optimizer: str = "adamw", schedule: str = "cosine", decay_tokens: bool = False,
                  effective_batch: int | None = None, export_dir: str | None = None, metrics_file: str | None = None,
-                 seed: int = 0, compile: bool = False, **config):
+                 seed: int = 0, compile: bool = False, export_init: bool = False, **config):
         """`model` names a preset (`models.PRESETS`); every `ModelConfig` field can override it
         (`config`, e.g. mask_ratio=0.5; LightningCLI: `--model.mask_ratio 0.5`) and the exported
         config.json records the result. `lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam,
         schedule cosine (ViT) or constant (RN50)). `effective_batch` defaults to batch x devices x
         accumulation. The schedule's length is the trainer's max_epochs. `compile` compiles the
         transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU): 10-25 % off a ViT-S
-        Voltron step (benchmarks/model_step_time.py)."""
+        Voltron step (benchmarks/model_step_time.py). `export_init` also exports the weights before the
+        first step to `init/` beside the export: the model's own random initialisation, the baseline
+        a trained model must beat (results/claims)."""
         super().__init__()
         self.save_hyperparameters()
         self.cfg = models.config.overridden(model, models.config.Overrides(**config))
@@ -55,6 +57,9 @@ class PretrainModule(L.LightningModule):
         if hasattr(dm, "connect"):
             dm.connect(self.data_needs)
         self.steps_this_fit = 0
+        h = self.hparams               # setup runs before a checkpoint's weights are restored: these are the initial ones
+        if stage == "fit" and h.export_init and h.export_dir and (self.trainer is None or self.trainer.is_global_zero):
+            models.save(self.net, Path(h.export_dir).with_name("init"))
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         return self.net(batch)

@@ -55,6 +55,7 @@ class ControlConfig:
     lr: float = 1e-3
     hidden: tuple[int, ...] = (256, 256)
     max_width: int | None = None      # cap on the MAP's width (None: the backbone's)
+    extractor: str = "map"            # map | mean | cls: how the frozen tokens are pooled (paper l.916)
     demo_seed: int = 0                # seeds the demos' resets (made once, shared by every run)
     language: bool = False            # the task's instruction to backbones that take language (an ablation)
 
@@ -101,7 +102,7 @@ def train_run(frames, env, table, proprio: torch.Tensor, actions: torch.Tensor, 
     """One policy trained on table rows [0, n_frames) and evaluated along the way."""
     torch.manual_seed(seed)
     policy = BCPolicy(frames.embed_dim, frames.n_heads, env.proprio_dim, actions.shape[1], cfg.hidden,
-                      cfg.max_width)
+                      cfg.max_width, cfg.extractor)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     gen = torch.Generator().manual_seed(seed)
     seeds = held_out_seeds(cfg.episodes, seed, exclude)

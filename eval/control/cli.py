@@ -31,7 +31,7 @@ from ..results import write_results
 
 LISTS = {"tasks": str, "cameras": str, "demos_per_task": int, "seeds": int}
 SCALARS = {"steps": int, "eval_every": int, "episodes": int, "horizon": int, "resolution": int,
-           "batch_size": int, "lr": float, "max_width": int, "demo_seed": int}
+           "batch_size": int, "lr": float, "max_width": int, "demo_seed": int, "extractor": str}
 
 
 def headline(result: dict) -> dict:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .captions import CAPTIONS
+from .render import ORBIT_CAMERAS
 
 #: Meta-World v3 tasks, each driven by its scripted expert policy (order = round-robin order).
 TASKS: tuple[str, ...] = (
@@ -29,10 +30,12 @@ CAMERAS: dict[str, int] = {"corner": 427, "corner3": 320, "corner4": 360}
 HEIGHT = 240
 
 #: Every camera a run may name, with its width (one per camera, so a camera looks the same in every
-#: set). Only Meta-World's fixed cameras: behindGripper and gripperPOV ride on the hand, which hides
-#: the object being handled and makes "from left to right" captions ill-defined. corner* are mounted
-#: rolled by 180 degrees and topview is not (`render.ROLLED_CAMERAS`).
-CAMERA_WIDTHS: dict[str, int] = {**CAMERAS, "corner2": 427, "topview": 320}
+#: set): Meta-World's fixed cameras and the orbit views of `render.ORBIT_CAMERAS`. Not behindGripper
+#: and gripperPOV: they ride on the hand, which hides the object being handled and makes "from left
+#: to right" captions ill-defined. corner* are mounted rolled by 180 degrees and topview is not
+#: (`render.ROLLED_CAMERAS`); the orbit views are upright free cameras.
+CAMERA_WIDTHS: dict[str, int] = {**CAMERAS, "corner2": 427, "topview": 320,
+                                 "orbit-0": 427, "orbit-225": 360, "orbit-270": 427, "orbit-315": 320}
 MAX_WIDTH = max(CAMERA_WIDTHS.values())     # every renderer's buffer width, whatever the cameras
 
 #: Meta-World v3 tasks that no evaluation uses (eval/control, eval/imitate, eval/intent), nor any
@@ -50,13 +53,16 @@ CLAIMS_TASKS: tuple[str, ...] = (
     "window-open",
 )
 
-#: Named sets for ``--tasks`` / ``--cameras``. `claims` cameras: no evaluation renders corner3 (they
-#: use corner, corner4 and topview); it looks down from high on the right. corner2 is not in it: no
-#: evaluation names it, but it looks along corner4's axis from 0.73 m further back, the same view.
+#: Named sets for ``--tasks`` / ``--cameras``. `claims` cameras: none is a view an evaluation renders
+#: (they use corner, corner4 and topview), and there are more of them than in `sample`. corner3 looks
+#: down from high on the right; the four orbit views look from the robot's left and from in front of
+#: the table (`render.ORBIT_CAMERAS`), at least 45 degrees of azimuth from every evaluation camera.
+#: corner2 is not in it: no evaluation names it, but it looks along corner4's axis from 0.73 m further
+#: back, the same view.
 TASK_SETS: dict[str, tuple[str, ...]] = {"sample": TASKS, "claims": CLAIMS_TASKS}
 CAMERA_SETS: dict[str, dict[str, int]] = {
     "sample": CAMERAS,
-    "claims": {c: CAMERA_WIDTHS[c] for c in ("corner3",)},
+    "claims": {c: CAMERA_WIDTHS[c] for c in ("corner3", *ORBIT_CAMERAS)},
 }
 
 #: Real Sth-Sth-v2 ids run from 1 to 220847; sample ids are drawn from the same range.
@@ -162,3 +168,4 @@ def coverage(clips: int, tasks=None, cameras=None) -> dict[str, Counter]:
 
 assert all(set(s) <= set(CAPTIONS) for s in TASK_SETS.values()), "every task needs captions"
 assert all(set(s) <= set(CAMERA_WIDTHS) for s in CAMERA_SETS.values())
+assert set(ORBIT_CAMERAS) <= set(CAMERA_WIDTHS), "every orbit camera needs a width"

@@ -1,0 +1,32 @@
+"""python -m eval.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
+[--out results/claims] [--header TEXT]: the claims experiment's verdicts, report and figures."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .catalog import Results
+from .report import build
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m eval.claims", description=__doc__)
+    ap.add_argument("--runs", type=Path, default=Results.runs)
+    ap.add_argument("--results", type=Path, default=Results.results)
+    ap.add_argument("--baselines", type=Path, default=Results.baselines)
+    ap.add_argument("--out", type=Path, default=Path("results/claims"))
+    ap.add_argument("--header", default="", help="text under the title (the command and commit that made it)")
+    a = ap.parse_args(argv)
+    try:
+        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header)
+    except (FileNotFoundError, KeyError, ValueError, json.JSONDecodeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({c["id"]: c["verdict"] for c in claims}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""results/claims: claims.json (the verdicts), report.md (the verdicts, the numbers behind them, the
+scaling probe) and figures/ (loss curves, evaluation bars with intervals, intent curves)."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .. import report as eval_report
+from ..results import write_json
+from . import curves, effects
+from .catalog import CLAIMS, Results
+
+MODELS = ("v-cond", "v-cond-nolang", "v-dual", "v-gen", "r-mvp", "r-r3m-vit", "r-m3ae")
+PROBES = ("probe-short", "v-cond", "probe-wide")
+CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r-mvp-cls")
+IMITATE = ("v-cond", "v-dual", "v-gen")
+BASELINES = eval_report.BASELINES
+HEADLINE = {task: eval_report.TASKS[task][0] for task in eval_report.TASKS}
+
+
+def judge(results: Results) -> list[dict]:
+    out = []
+    for c in CLAIMS:
+        effect = c.effect(results)
+        out.append({"id": c.id, "claim": c.claim, "paper_source": c.paper_source, "measure": c.measure,
+                    "effect": {k: effect[k] for k in ("mean", "ci95", "n")}, "paper_effect": c.paper_effect,
+                    "verdict": effects.verdict(effect, c.paper_effect),
+                    **({"parts": effect["parts"]} if "parts" in effect else {})})
+    return out
+
+
+def _cell(m: dict | None) -> str:
+    return "–" if m is None else eval_report._cell(m)
+
+
+def _rows(results: Results, task: str) -> dict[str, dict]:
+    """Every row of one task: models (trained, then `<model> init`), then the baselines."""
+    rows: dict[str, dict] = {}
+    if task in ("grasp", "refer"):
+        for weights, suffix in (("export", ""), ("init", " init")):
+            for m in MODELS:
+                rows[m + suffix] = results.row(task, m, weights)
+        for b in BASELINES[task]:
+            rows[b] = effects.read_row(results.baselines / task / b)
+    elif task == "control":
+        for name in (*CONTROL, "oracle", "random"):
+            rows[name] = results.row(task, name)
+    elif task == "imitate":
+        for m in IMITATE:
+            rows[m] = results.row(task, m)
+        for b in ("oracle", "random"):
+            rows[b] = effects.read_row(results.baselines / task / b)
+    else:
+        rows = effects.read_scorers(results.results / "intent")
+    return rows
+
+
+def _transfer_table(task: str, rows: dict) -> list[str]:
+    """Trained vs its own initialisation, and vs the frozen random network, on the headline metric."""
+    h = HEADLINE[task]
+    lines = [f"| model | trained | own init | trained - init | trained - random |", "|---|---|---|---|---|"]
+    for m in MODELS:
+        t, i, r = rows[m], rows[m + " init"], rows["random"]
+        d_init = effects.difference(t, i, h)
+        d_rand = effects.difference(t, r, h)
+        lines.append(f"| {m} | {_cell(t['metrics'][h])} | {_cell(i['metrics'][h])} | {_cell(d_init)} | {_cell(d_rand)} |")
+    lines += ["", "| baseline | " + eval_report.LABELS[h] + " |", "|---|---|"]
+    lines += [f"| {b} | {_cell(rows[b]['metrics'][h])} |" for b in BASELINES[task] if b in rows]
+    return lines
+
+
+def _metric_table(task: str, rows: dict) -> list[str]:
+    metrics = [m for m in eval_report.TASKS[task][1] if any(m in r["metrics"] for r in rows.values())]
+    lines = ["| row | " + " | ".join(eval_report.LABELS[m] for m in metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
+    for name, r in rows.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(r["metrics"].get(m)) for m in metrics) + " |")
+    return lines
+
+
+def _probe_table(results: Results) -> list[str]:
+    lines = ["| run | steps | val recon | grasp trained | grasp own init | grasp trained - init | refer trained "
+             "| refer own init | refer trained - init |", "|---" * 9 + "|"]
+    for p in PROBES:
+        m = json.loads((results.runs / p / "metrics.json").read_text())
+        cells = [p, str(m["steps"]), f"{m.get('val/recon', float('nan')):.4f}"]
+        for task in ("grasp", "refer"):
+            h = HEADLINE[task]
+            t, i = results.row(task, p), results.row(task, p, "init")
+            cells += [_cell(t["metrics"][h]), _cell(i["metrics"][h]), _cell(effects.difference(t, i, h))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _pretrain_table(results: Results) -> list[str]:
+    keys = ("val/recon", "val/lm", "val/ppl", "val/mlm", "val/mlm_ppl", "val/lang_accuracy", "val/tcn_accuracy")
+    lines = ["| model | steps | examples | " + " | ".join(keys) + " |", "|---" * (len(keys) + 3) + "|"]
+    for m in MODELS:
+        d = json.loads((results.runs / m / "metrics.json").read_text())
+        vals = [f"{d[k]:.4g}" if k in d else "–" for k in keys]
+        lines.append(f"| {m} | {d['steps']} | {d['steps'] * 16} | " + " | ".join(vals) + " |")
+    return lines
+
+
+def curve_figure(results: Results, models: tuple[str, ...], columns: dict[str, str], ylabel: str, path: Path,
+                 transform=None, log: bool = False) -> None:
+    plt = eval_report._figure_setup()
+    fig, ax = plt.subplots(figsize=(5.6, 3.4))
+    for k, m in enumerate(models):
+        steps, values = results.curve(m, columns[m])
+        values = transform(values) if transform else values
+        ax.plot(steps, curves.smooth(values), color=f"C{k}", linewidth=1.3, label=f"{m} ({columns[m].split('/')[1]})")
+    ax.set_xlabel("optimiser step (batch 16)")
+    if log:
+        ax.set_yscale("log")
+    eval_report._finish(plt, fig, ax, ylabel, f"{ylabel}, smoothed over 5 logged steps", path)
+
+
+def intent_figure(rows: dict, path: Path) -> None:
+    """Per scorer, the distribution over episodes of contrast and Spearman (mean and 95 % interval)."""
+    plt = eval_report._figure_setup()
+    names = list(rows)
+    fig, ax = plt.subplots(figsize=(5.6, 3.4))
+    for j, metric in enumerate(("contrast", "spearman")):
+        ms = [rows[n]["metrics"][metric] for n in names]
+        means, err = eval_report._whiskers(ms)
+        ax.errorbar(np.arange(len(names)) + 0.15 * (2 * j - 1), means, yerr=err, fmt="o", capsize=3,
+                    color=f"C{j}", label=eval_report.LABELS[metric])
+    ax.axhline(0, color="grey", linewidth=0.8)
+    ax.set_xticks(range(len(names)), names, rotation=35, ha="right")
+    eval_report._finish(plt, fig, ax, "rank correlation", "intent: per-episode scores (mean, 95 % interval)", path)
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def build(results: Results, out: Path, header: str = "") -> list[dict]:
+    claims = judge(results)
+    write_json(out / "claims.json", claims)
+    figures = out / "figures"
+    rows = {task: _rows(results, task) for task in ("grasp", "refer", "control", "imitate", "intent")}
+    curve_figure(results, ("v-cond", "v-cond-nolang", "r-mvp"), {m: "train/recon_step" for m in MODELS},
+                 "reconstruction loss", figures / "reconstruction.png")
+    curve_figure(results, ("v-gen", "r-m3ae"), {"v-gen": "train/lm_step", "r-m3ae": "train/mlm_step"},
+                 "language perplexity", figures / "language.png", transform=np.exp, log=True)
+    for task, task_rows in rows.items():
+        if task == "intent":
+            intent_figure(task_rows, figures / "intent.png")
+        else:
+            eval_report.task_figure(task, {n: r["metrics"] for n, r in task_rows.items()}, figures / f"{task}.png")
+    _write_text(out / "report.md", markdown(claims, results, rows, header))
+    return claims
+
+
+def markdown(claims: list[dict], results: Results, rows: dict, header: str) -> str:
+    from .effects import __doc__ as rule
+    verdicts = {v: sum(c["verdict"] == v for c in claims) for v in (effects.REPRODUCED, effects.INCONCLUSIVE,
+                                                                    effects.NOT_REPRODUCED)}
+    lines = ["# The claims experiment", "", header, "",
+             f"**{len(claims)} claims: " + ", ".join(f"{n} {v}" for v, n in verdicts.items()) + ".** "
+             "Each effect is signed so that a positive value is the paper's direction.", "",
+             "| claim | effect (mean [95 % interval], n) | paper | verdict |", "|---|---|---|---|"]
+    for c in claims:
+        e = c["effect"]
+        lines.append(f"| `{c['id']}`: {c['claim']} | {_cell(e)} (n = {e['n']}) | {c['paper_effect']:g} | "
+                     f"**{c['verdict']}** |")
+    lines += ["", "## Verdict rule", "", rule.split("\n\n", 2)[-1].strip(), "", "## How each claim is measured", ""]
+    lines += [f"- `{c['id']}` ({c['paper_source']}): {c['measure']}." for c in claims]
+    lines += ["", "## Pretraining (final validation losses)", "", *_pretrain_table(results), "",
+              "![reconstruction](figures/reconstruction.png)", "", "![language](figures/language.png)", "",
+              "## Scaling probe (V-Cond)", "", *_probe_table(results), ""]
+    for task in ("grasp", "refer"):
+        lines += [f"## {task}: trained vs own initialisation and the frozen random network", "",
+                  *_transfer_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
+    for task in ("control", "imitate", "intent"):
+        lines += [f"## {task}", "", *_metric_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,36 @@
+# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, ~90 min on
+# 2 CPU cores. Opt-in: the root `dvc repro` never runs it. Decoding, tokenizing, embedding, the
+# evaluation profile, seeds, cache and workers are the root params.yaml's (dvc.yaml `vars`).
+sample:                     # more clips, tasks and cameras than the default sample, none of them evaluated
+  out: data/claims/clips
+  clips: 1280               # 32 tasks x 5 cameras x 8
+  seed: 1
+  tasks: claims             # pipeline/sample/plan.py CLAIMS_TASKS
+  cameras: claims
+
+index:
+  epochs: 20                # R-R3M reads 20 (one quintet a clip an epoch), pair models 5, single-frame models 4
+  seed: 21
+  mode: paper
+  val_clips: 1000
+
+pretrain:                   # train/configs/claims/<model>.yaml: one size, one resolution, 1280 steps x 16
+  models: [v-cond, v-cond-nolang, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
+
+probe:                      # the scaling probe beside the main v-cond run: train/configs/claims/<name>.yaml
+  - {name: probe-short, resolution: 224}
+  - {name: probe-wide, resolution: 112}
+
+claims_eval:
+  tasks: [grasp, refer]
+  weights: [export, init]   # every trained model and its own random initialisation
+  control_args: --seeds 0 1 2 --episodes 10   # over the sample profile: 30 held-out episodes a run
+  control:                  # model (a run under runs/claims) and the extractor pooling its tokens
+    v-cond: {model: v-cond, extractor: map}
+    v-cond-mean: {model: v-cond, extractor: mean}
+    v-dual: {model: v-dual, extractor: map}
+    v-gen: {model: v-gen, extractor: map}
+    r-mvp: {model: r-mvp, extractor: map}
+    r-mvp-mean: {model: r-mvp, extractor: mean}
+    r-mvp-cls: {model: r-mvp, extractor: cls}
+  imitate: [v-cond, v-dual, v-gen]    # with the root's episodic.imitate_args, beside its baselines

@@ -1,0 +1,110 @@
+"""The claims experiment's measures and verdicts (eval/claims) on synthetic curves and results."""
+from __future__ import annotations
+
+import csv
+import json
+import zlib
+
+import numpy as np
+import pytest
+
+from eval.claims import curves, effects
+from eval.claims.catalog import CLAIMS, Results
+from eval.claims.report import judge
+
+
+def test_verdict_follows_the_written_rule():
+    assert effects.verdict({"ci95": [0.01, 0.3]}, 0.2) == "reproduced"
+    assert effects.verdict({"ci95": [-0.3, -0.01]}, 0.2) == "not reproduced"
+    assert effects.verdict({"ci95": [-0.05, 0.1]}, 0.2) == "not reproduced"      # rules out the paper's 0.2
+    assert effects.verdict({"ci95": [-0.05, 0.25]}, 0.2) == "inconclusive"
+    assert effects.verdict({"ci95": [None, None]}, 0.2) == "inconclusive"
+
+
+def _curve(values):
+    return np.arange(10, 10 * len(values) + 1, 10), np.asarray(values, dtype=np.float64)
+
+
+def test_relative_gap_recovers_a_known_gap_and_its_sign():
+    rng = np.random.default_rng(0)
+    b = 1.0 + 0.5 * np.exp(-np.arange(256) / 60) + 0.01 * rng.standard_normal(256)
+    a = 0.9 * b + 0.005 * rng.standard_normal(256)
+    gap = curves.relative_gap(_curve(a), _curve(b))
+    assert gap["ci95"][0] < 0.1 < gap["ci95"][1] and gap["ci95"][0] > 0.08
+    assert gap["n"] == 128 // curves.BLOCK
+    assert curves.relative_gap(_curve(b), _curve(a))["mean"] < 0
+
+
+def test_late_fall_tells_a_steady_fall_from_an_early_collapse():
+    t = np.linspace(0, 1, 200)
+    steady, collapse = _curve(5 - 4 * t), _curve(1 + 4 * np.exp(-t / 0.02))
+    rng = np.random.default_rng(0)
+    assert curves.late_fall(*steady, rng)[0] == pytest.approx(0.5, abs=0.03)
+    assert curves.late_fall(*collapse, rng)[0] == pytest.approx(0.0, abs=0.01)
+    d = curves.late_fall_difference(steady, collapse)
+    assert d["ci95"][0] > 0.4 and d["parts"]["a"] > d["parts"]["b"]
+
+
+def test_read_curve_skips_rows_where_the_column_was_not_logged(tmp_path):
+    path = tmp_path / "metrics.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["epoch", "step", "train/recon_step", "val/recon"])
+        w.writerows([[0, 19, 0.7, ""], [0, 9, 0.8, ""], [0, 19, "", 0.75]])
+    steps, values = curves.read_curve(path, "train/recon_step")
+    assert steps.tolist() == [9, 19] and values.tolist() == [0.8, 0.7]
+    with pytest.raises(KeyError, match="train/lm_step"):
+        curves.read_curve(path, "train/lm_step")
+
+
+def _counts_row(rate, seeds=5, groups=60, seed=0):
+    rng = np.random.default_rng(seed)
+    den = np.full((seeds, groups), 20)
+    return {"metrics": {}, "details": {}, "items": {"groups": list(range(groups)), "metrics": {
+        m: {"num": rng.binomial(den, rate).tolist(), "den": den.tolist()} for m in ("top1_pct", "acc25")}}}
+
+
+def _values_row(mean, seeds=3, groups=10, seed=0):
+    rng = np.random.default_rng(seed)
+    v = np.clip(mean + 0.1 * rng.standard_normal((seeds, groups)), 0, 1)
+    return {"metrics": {}, "details": {}, "items": {"groups": list(range(groups)), "metrics": {
+        m: {"values": v.tolist()} for m in ("success", "contrast")}}}
+
+
+def test_difference_is_paired_and_refuses_different_test_sets():
+    d = effects.difference(_counts_row(0.6, seed=1), _counts_row(0.3, seed=2), "top1_pct")
+    assert d["ci95"][0] > 0.2 and d["n"] == 60
+    with pytest.raises(ValueError, match="not a paired comparison"):
+        effects.difference(_counts_row(0.6), _counts_row(0.3, groups=30), "top1_pct")
+
+
+class Synthetic(Results):
+    """Results where language-driven models are better everywhere, except R-M3AE's curve."""
+
+    def curve(self, model, column):
+        t = np.linspace(0, 1, 128)
+        if column == "train/mlm_step":
+            return _curve(1 + 4 * np.exp(-t / 0.02))
+        base = 5 - 4 * t
+        return _curve(base * (0.9 if model == "v-cond" else 1.0))
+
+    def row(self, task, name, weights="export"):
+        if task in ("grasp", "refer"):
+            return _counts_row(0.7 if name == "v-cond" else 0.3, seed=zlib.crc32(name.encode()) % 100)
+        better = {"v-dual": 0.8, "v-gen": 0.8, "v-cond": 0.5, "r-mvp": 0.8, "r-mvp-mean": 0.5,
+                  "r-mvp-cls": 0.2, "v-cond-mean": 0.2}
+        return _values_row(better[name], seed=len(name))
+
+    def scorer(self, name):
+        return _values_row({"v-gen": 0.7}.get(name, 0.0), seed=len(name))
+
+
+def test_every_claim_is_measured_with_the_schema_and_a_verdict_that_matches_its_interval():
+    out = judge(Synthetic())
+    assert len(out) == len(CLAIMS) >= 7 and len({c["id"] for c in out}) == len(out)
+    for c in out:
+        assert set(c) >= {"id", "claim", "paper_source", "measure", "effect", "verdict"}
+        assert set(c["effect"]) == {"mean", "ci95", "n"} and c["effect"]["n"] > 0
+        assert c["verdict"] == effects.verdict(c["effect"], c["paper_effect"])
+        assert c["verdict"] == "reproduced", c           # the synthetic results favour every claim
+    json.dumps(out, allow_nan=False)
