@@ -92,7 +92,7 @@ class Synthetic(Results):
         if task in ("grasp", "refer"):
             return _counts_row(0.7 if name == "v-cond" else 0.3, seed=zlib.crc32(name.encode()) % 100)
         better = {"v-dual": 0.8, "v-gen": 0.8, "v-cond": 0.5, "r-mvp": 0.8, "r-mvp-mean": 0.5,
-                  "r-mvp-cls": 0.2, "v-cond-mean": 0.2}
+                  "r-mvp-cls": 0.2, "v-cond-mean": 0.2, "oracle": 0.9, "random": 0.1}
         return _values_row(better[name], seed=len(name))
 
     def scorer(self, name):
@@ -108,3 +108,52 @@ def test_every_claim_is_measured_with_the_schema_and_a_verdict_that_matches_its_
         assert c["verdict"] == effects.verdict(c["effect"], c["paper_effect"])
         assert c["verdict"] == "reproduced", c           # the synthetic results favour every claim
     json.dumps(out, allow_nan=False)
+
+
+def _write_row(folder, row):
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("metrics", "details", "items"):
+        (folder / f"{name}.json").write_text(json.dumps(row[name]))
+
+
+def _with_metrics(row, metrics):
+    return {**row, "metrics": {m: {"mean": 0.5, "ci95": [0.4, 0.6], "n": 5} for m in metrics}}
+
+
+def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
+    from eval.claims.report import CONTROL, IMITATE, MODELS, PROBES, build
+    runs, res, base, out = tmp_path / "runs", tmp_path / "res", tmp_path / "base", tmp_path / "out"
+    synth = Synthetic()
+    for m in {*MODELS, *PROBES}:
+        (runs / m / "csv").mkdir(parents=True)
+        with open(runs / m / "csv" / "metrics.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["epoch", "step", "train/recon_step", "train/lm_step", "train/mlm_step"])
+            for s, v in zip(*synth.curve(m, "train/recon_step")):
+                w.writerow([0, s, v, v, synth.curve(m, "train/mlm_step")[1][s // 10 - 1]])
+        (runs / m / "metrics.json").write_text(json.dumps({"steps": 1280, "val/recon": 0.5}))
+        for task, metric in (("grasp", "top1_pct"), ("refer", "acc25")):
+            for w_ in ("export", "init"):
+                _write_row(res / task / w_ / m, _with_metrics(synth.row(task, m), [metric]))
+    for task, metric, names in (("grasp", "top1_pct", ["oracle", "random", "prior", "chance"]),
+                                ("refer", "acc25", ["oracle", "random", "mean-box", "random-object", "newest-object"]),
+                                ("imitate", "credit", ["oracle", "random"])):
+        for b in names:
+            _write_row(base / task / b, _with_metrics(_counts_row(0.5) if task != "imitate" else _values_row(0.5), [metric]))
+    for name in (*CONTROL, "oracle", "random"):
+        _write_row(res / "control" / name, _with_metrics(synth.row("control", name), ["success"]))
+    for name in IMITATE:
+        _write_row(res / "imitate" / name, _with_metrics(_values_row(0.5), ["credit"]))
+    scorers = {n: synth.scorer(n) for n in ("v-gen", "r-r3m-vit", "oracle", "random", "time")}
+    (res / "intent").mkdir(parents=True)
+    (res / "intent" / "metrics.json").write_text(json.dumps({n: _with_metrics(r, ["contrast", "spearman"])["metrics"]
+                                                             for n, r in scorers.items()}))
+    (res / "intent" / "details.json").write_text(json.dumps({"models": {n: {} for n in scorers}}))
+    (res / "intent" / "items.json").write_text(json.dumps({n: r["items"] for n, r in scorers.items()}))
+    claims = build(Results(runs, res, base), out, "header line")
+    assert json.loads((out / "claims.json").read_text()) == claims
+    text = (out / "report.md").read_text()
+    assert "header line" in text and all(f"`{c['id']}`" in text for c in claims)
+    assert "low > 0" in text and "high < E" in text                      # the verdict rule is written out
+    for fig in ("reconstruction", "language", "grasp", "refer", "control", "imitate", "intent"):
+        assert (out / "figures" / f"{fig}.png").stat().st_size > 1000

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +134,23 @@ def intent_figure(rows: dict, path: Path) -> None:
     eval_report._finish(plt, fig, ax, "rank correlation", "intent: per-episode scores (mean, 95 % interval)", path)
 
 
+INTENT_CURVES = ("v-gen", "r-r3m-vit", "time")
+
+
+def copy_intent_curves(results: Results, figures: Path) -> list[str]:
+    """The intent run's raw score curves (eval/intent/plots.py) for the scorers the claims compare."""
+    names = []
+    for scorer in INTENT_CURVES:
+        src = results.results / "intent" / "plots" / f"scores-{scorer}.png"
+        if src.is_file():
+            dst = figures / f"intent-curves-{scorer}.png"
+            tmp = dst.with_name(f".{dst.name}.tmp-{os.getpid()}")
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dst)
+            names.append(dst.name)
+    return names
+
+
 def _write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -154,11 +172,12 @@ def build(results: Results, out: Path, header: str = "") -> list[dict]:
             intent_figure(task_rows, figures / "intent.png")
         else:
             eval_report.task_figure(task, {n: r["metrics"] for n, r in task_rows.items()}, figures / f"{task}.png")
-    _write_text(out / "report.md", markdown(claims, results, rows, header))
+    curves_png = copy_intent_curves(results, figures)
+    _write_text(out / "report.md", markdown(claims, results, rows, header, curves_png))
     return claims
 
 
-def markdown(claims: list[dict], results: Results, rows: dict, header: str) -> str:
+def markdown(claims: list[dict], results: Results, rows: dict, header: str, intent_curves: list[str]) -> str:
     from .effects import __doc__ as rule
     verdicts = {v: sum(c["verdict"] == v for c in claims) for v in (effects.REPRODUCED, effects.INCONCLUSIVE,
                                                                     effects.NOT_REPRODUCED)}
@@ -180,4 +199,5 @@ def markdown(claims: list[dict], results: Results, rows: dict, header: str) -> s
                   *_transfer_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
     for task in ("control", "imitate", "intent"):
         lines += [f"## {task}", "", *_metric_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
+    lines += [f"![{name}](figures/{name})" for name in intent_curves]
     return "\n".join(lines) + "\n"
