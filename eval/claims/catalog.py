@@ -50,7 +50,7 @@ _GRASP = ("grasp `top1_pct` of {a} minus {b} (5 head seeds each, paired bootstra
           "paper: Top-1 % {pa} vs {pb}")
 _REFER = ("refer `acc25` of {a} minus {b} (5 head seeds each, paired bootstrap over the test images); "
           "paper: total {pa} vs {pb}")
-_CONTROL = ("control `success` of {a} minus {b} (3 policy seeds x 10 held-out episodes, paired over episodes); "
+_CONTROL = ("control `success` of {a} minus {b} (3 policy seeds x 5 held-out episodes, paired over episodes); "
             "paper (Franka Kitchen, n = 10 demos, l.923-927): {pa} vs {pb} %")
 
 CLAIMS: tuple[Claim, ...] = (

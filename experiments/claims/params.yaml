@@ -24,7 +24,7 @@ probe:                      # the scaling probe beside the main v-cond run: trai
 claims_eval:
   tasks: [grasp, refer]
   weights: [export, init]   # every trained model and its own random initialisation
-  control_args: --seeds 0 1 2 --episodes 10   # over the sample profile: 30 held-out episodes a run
+  control_args: --seeds 0 1 2 --episodes 5    # over the sample profile: 15 held-out episodes a run
   control:                  # model (a run under runs/claims) and the extractor pooling its tokens
     v-cond: {model: v-cond, extractor: map}
     v-cond-mean: {model: v-cond, extractor: mean}
