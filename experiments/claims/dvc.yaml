@@ -1,7 +1,9 @@
 # The claims experiment: `dvc repro experiments/claims/dvc.yaml` (README "Claims"). Every stage runs
 # from the repository root; its data live under data/claims and runs/claims, its results under
 # results/claims. The evaluation proxies and the grasp / refer / imitate baselines are the root
-# pipeline's (same data, same protocol), so DVC makes them first when they are missing.
+# pipeline's (same data, same protocol), so DVC makes them first when they are missing. The data and
+# training stages depend on the whole pipeline/, train/ and models/ folders; the evaluations and the
+# report list the modules they import, as the root stages do (tests/test_dvc_deps.py checks both).
 vars:
   - ../../params.yaml:workers,decode,tokenize,embed,evaluate,episodic
 
@@ -133,9 +135,24 @@ stages:
     deps:
       - runs/claims/${item.run.name}/${item.weights}
       - data/eval/${item.task}
-      - eval
+      - eval/${item.task}
+      - eval/features.py
+      - eval/featurizer.py
+      - eval/fit.py
+      - eval/heads.py
+      - eval/routing.py
+      - eval/images.py
+      - eval/stats.py
+      - eval/seeds.py
+      - eval/plugins.py
+      - eval/results.py
+      - eval/__main__.py
+      - eval/baselines.py
+      - eval/oracle.py
+      - eval/__init__.py
       - models
-      - pipeline
+      - pipeline/__init__.py
+      - pipeline/io.py
     params:
       - params.yaml: [evaluate.profile, evaluate.seeds]
     outs:
@@ -159,9 +176,24 @@ stages:
     deps:
       - runs/claims/${item.model}/${item.weights}
       - data/eval/${item.task}
-      - eval
+      - eval/${item.task}
+      - eval/features.py
+      - eval/featurizer.py
+      - eval/fit.py
+      - eval/heads.py
+      - eval/routing.py
+      - eval/images.py
+      - eval/stats.py
+      - eval/seeds.py
+      - eval/plugins.py
+      - eval/results.py
+      - eval/__main__.py
+      - eval/baselines.py
+      - eval/oracle.py
+      - eval/__init__.py
       - models
-      - pipeline
+      - pipeline/__init__.py
+      - pipeline/io.py
     params:
       - params.yaml: [evaluate.profile, evaluate.seeds]
     outs:
@@ -182,9 +214,29 @@ stages:
         --out results/claims/eval/control/${key}
       deps:
         - runs/claims/${item.model}/export
-        - eval
+        - eval/control
+        - eval/results.py
+        - eval/stats.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/heads.py
+        - pipeline/sample/render.py
+        - pipeline/sample/rollout.py
+        - eval/__init__.py
+        - eval/__main__.py
+        - eval/images.py
+        - eval/routing.py
         - models
-        - pipeline
+        - pipeline/__init__.py
+        - pipeline/io.py
+        - pipeline/layout.py
+        - pipeline/errors.py
+        - pipeline/reasons.py
+        - pipeline/sample/__init__.py
+        - pipeline/sample/build.py
+        - pipeline/sample/captions.py
+        - pipeline/sample/files.py
+        - pipeline/sample/plan.py
       params:
         - params.yaml: [evaluate.profile]
         - experiments/claims/params.yaml: [claims_eval.control_args]
@@ -224,9 +276,30 @@ stages:
         ${episodic.imitate_args} --cache ${evaluate.cache} --out results/claims/eval/imitate/${item}
       deps:
         - runs/claims/${item}/export
-        - eval
+        - eval/imitate
+        - eval/control
+        - eval/results.py
+        - eval/stats.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/heads.py
+        - pipeline/sample/render.py
+        - pipeline/sample/rollout.py
+        - eval/__init__.py
+        - eval/__main__.py
+        - eval/images.py
+        - eval/routing.py
         - models
-        - pipeline
+        - pipeline/__init__.py
+        - pipeline/io.py
+        - pipeline/layout.py
+        - pipeline/errors.py
+        - pipeline/reasons.py
+        - pipeline/sample/__init__.py
+        - pipeline/sample/build.py
+        - pipeline/sample/captions.py
+        - pipeline/sample/files.py
+        - pipeline/sample/plan.py
       params:
         - params.yaml: [evaluate.profile, episodic.imitate_args]
       outs:
@@ -292,8 +365,13 @@ stages:
       - results/eval/refer/newest-object/items.json
       - results/eval/imitate/oracle/items.json
       - results/eval/imitate/random/items.json
-      - eval
-      - pipeline
+      - eval/claims
+      - eval/report.py
+      - eval/stats.py
+      - eval/results.py
+      - eval/__init__.py
+      - pipeline/__init__.py
+      - pipeline/io.py
     outs:
       - results/claims/claims.json:
           cache: false
