@@ -131,7 +131,7 @@ stages:
     cmd: >-
       python -m eval ${item.task} --model runs/claims/${item.run.name}/${item.weights} --data data/eval/${item.task}
       --out results/claims/eval/${item.task}/${item.weights}/${item.run.name} --profile ${evaluate.profile}
-      --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache} --resolution ${item.run.resolution}
+      --seeds ${claims_eval.seeds} --workers ${workers} --cache ${evaluate.cache} --resolution ${item.run.resolution}
     deps:
       - runs/claims/${item.run.name}/${item.weights}
       - data/eval/${item.task}
@@ -154,7 +154,8 @@ stages:
       - pipeline/__init__.py
       - pipeline/io.py
     params:
-      - params.yaml: [evaluate.profile, evaluate.seeds]
+      - params.yaml: [evaluate.profile]
+      - experiments/claims/params.yaml: [claims_eval.seeds]
     outs:
       - results/claims/eval/${item.task}/${item.weights}/${item.run.name}/details.json:
           cache: false
@@ -172,7 +173,7 @@ stages:
     cmd: >-
       python -m eval ${item.task} --model runs/claims/${item.model}/${item.weights} --data data/eval/${item.task}
       --out results/claims/eval/${item.task}/${item.weights}/${item.model} --profile ${evaluate.profile}
-      --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
+      --seeds ${claims_eval.seeds} --workers ${workers} --cache ${evaluate.cache}
     deps:
       - runs/claims/${item.model}/${item.weights}
       - data/eval/${item.task}
@@ -195,7 +196,8 @@ stages:
       - pipeline/__init__.py
       - pipeline/io.py
     params:
-      - params.yaml: [evaluate.profile, evaluate.seeds]
+      - params.yaml: [evaluate.profile]
+      - experiments/claims/params.yaml: [claims_eval.seeds]
     outs:
       - results/claims/eval/${item.task}/${item.weights}/${item.model}/details.json:
           cache: false

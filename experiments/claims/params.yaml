@@ -23,6 +23,7 @@ probe:                      # the scaling probe beside the main v-cond run: trai
 
 claims_eval:
   tasks: [grasp, refer]
+  seeds: 4                  # grasp / refer head seeds: 4 take as long as 3 on 2 workers (the root's baselines run 5)
   weights: [export, init]   # every trained model and its own random initialisation
   control_args: --seeds 0 1 2 --episodes 5    # over the sample profile: 15 held-out episodes a run
   control:                  # model (a run under runs/claims) and the extractor pooling its tokens
