@@ -63,7 +63,10 @@ def test_configs_parse_with_print_config(config, capsys):
         cli(["fit", "--config", str(config), "--print_config"])
     assert e.value.code == 0
     out = capsys.readouterr().out
-    assert f"model: {config.stem}" in out and "max_epochs" in out
+    model = "v-cond" if config.stem.startswith("probe-") else config.stem     # claims/ probes are v-cond runs
+    assert f"model: {model}" in out and "max_epochs" in out
+    family = "" if config.parent.name == "configs" else config.parent.name + "/"
+    assert f"default_root_dir: runs/{family}{config.stem}" in out          # each recipe has its own run folder
 
 
 @pytest.mark.parametrize("name", ["v-cond", "v-gen", "r-r3m-vit", "r-m3ae"])
