@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..report import load_rows
 from . import curves, effects
 
 
@@ -25,7 +26,7 @@ class Results:
         return effects.read_row(folder)
 
     def scorer(self, name: str) -> dict:
-        return effects.read_scorers(self.results / "intent")[name]
+        return load_rows(self.results / "intent")[name]
 
 
 @dataclass(frozen=True)

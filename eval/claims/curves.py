@@ -16,7 +16,6 @@ import numpy as np
 from .. import stats
 
 BLOCK = 8                 # logged steps a block (80 optimiser steps at log_every_n_steps 10)
-REPLICATES = 2000
 
 
 def read_curve(path: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -66,7 +65,7 @@ def late_fall(steps: np.ndarray, values: np.ndarray, rng: np.random.Generator) -
         with np.errstate(invalid="ignore", divide="ignore"):
             return (m - e) / (s - e)
 
-    reps = share(*(rng.choice(w, size=(REPLICATES, len(w))).mean(1) for w in wins))
+    reps = share(*(rng.choice(w, size=(stats.REPLICATES, len(w))).mean(1) for w in wins))
     return float(share(*(w.mean() for w in wins))), reps
 
 

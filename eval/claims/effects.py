@@ -42,13 +42,6 @@ def read_row(folder: Path) -> dict:
         raise FileNotFoundError(f"{e.filename} is missing: run `dvc repro experiments/claims/dvc.yaml`") from None
 
 
-def read_scorers(folder: Path) -> dict[str, dict]:
-    """Intent's one run, split into a row per scorer."""
-    metrics, details, items = (json.loads((folder / f"{n}.json").read_text()) for n in ("metrics", "details", "items"))
-    return {name: {"metrics": metrics[name], "details": details["models"][name], "items": items[name]}
-            for name in metrics}
-
-
 def difference(a: dict, b: dict, metric: str) -> dict:
     """mean(a) - mean(b) of `metric` for two rows on the same test items: {"mean", "ci95", "n"},
     n = the test items (groups) resampled."""

@@ -3,13 +3,14 @@ scaling probe) and figures/ (loss curves, evaluation bars with intervals, intent
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 from .. import report as eval_report
+from pipeline.io import atomic_output
+
 from ..results import write_json
 from . import curves, effects
 from .catalog import CLAIMS, Results
@@ -55,14 +56,14 @@ def _rows(results: Results, task: str) -> dict[str, dict]:
         for b in ("oracle", "random"):
             rows[b] = effects.read_row(results.baselines / task / b)
     else:
-        rows = effects.read_scorers(results.results / "intent")
+        rows = eval_report.load_rows(results.results / "intent")
     return rows
 
 
 def _transfer_table(task: str, rows: dict) -> list[str]:
     """Trained vs its own initialisation, and vs the frozen random network, on the headline metric."""
     h = HEADLINE[task]
-    lines = [f"| model | trained | own init | trained - init | trained - random |", "|---|---|---|---|---|"]
+    lines = ["| model | trained | own init | trained - init | trained - random |", "|---|---|---|---|---|"]
     for m in MODELS:
         t, i, r = rows[m], rows[m + " init"], rows["random"]
         d_init = effects.difference(t, i, h)
@@ -144,18 +145,10 @@ def copy_intent_curves(results: Results, figures: Path) -> list[str]:
         src = results.results / "intent" / "plots" / f"scores-{scorer}.png"
         if src.is_file():
             dst = figures / f"intent-curves-{scorer}.png"
-            tmp = dst.with_name(f".{dst.name}.tmp-{os.getpid()}")
-            shutil.copyfile(src, tmp)
-            os.replace(tmp, dst)
+            with atomic_output(dst) as tmp:
+                shutil.copyfile(src, tmp)
             names.append(dst.name)
     return names
-
-
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def build(results: Results, out: Path, header: str = "") -> list[dict]:
@@ -173,7 +166,8 @@ def build(results: Results, out: Path, header: str = "") -> list[dict]:
         else:
             eval_report.task_figure(task, {n: r["metrics"] for n, r in task_rows.items()}, figures / f"{task}.png")
     curves_png = copy_intent_curves(results, figures)
-    _write_text(out / "report.md", markdown(claims, results, rows, header, curves_png))
+    with atomic_output(out / "report.md") as tmp:
+        tmp.write_text(markdown(claims, results, rows, header, curves_png))
     return claims
 
 
