@@ -257,7 +257,30 @@ stages:
       cmd: >-
         python -m eval control --model ${item} --profile ${evaluate.profile} ${claims_eval.control_args}
         --cache ${evaluate.cache} --out results/claims/eval/control/${item}
-      deps: [eval, models, pipeline]
+      deps:
+        - eval/control
+        - eval/results.py
+        - eval/stats.py
+        - eval/features.py
+        - eval/featurizer.py
+        - eval/heads.py
+        - pipeline/sample/render.py
+        - pipeline/sample/rollout.py
+        - eval/__init__.py
+        - eval/__main__.py
+        - eval/images.py
+        - eval/routing.py
+        - models
+        - pipeline/__init__.py
+        - pipeline/io.py
+        - pipeline/layout.py
+        - pipeline/errors.py
+        - pipeline/reasons.py
+        - pipeline/sample/__init__.py
+        - pipeline/sample/build.py
+        - pipeline/sample/captions.py
+        - pipeline/sample/files.py
+        - pipeline/sample/plan.py
       params:
         - params.yaml: [evaluate.profile]
         - experiments/claims/params.yaml: [claims_eval.control_args]
@@ -317,7 +340,39 @@ stages:
     cmd: >-
       python -m eval intent --model runs/claims/v-gen/export,runs/claims/r-r3m-vit/export,oracle,random,time
       --profile ${evaluate.profile} --out results/claims/eval/intent --cache ${evaluate.cache}
-    deps: [runs/claims/v-gen/export, runs/claims/r-r3m-vit/export, eval, models, pipeline]
+    deps:
+      - runs/claims/v-gen/export
+      - runs/claims/r-r3m-vit/export
+      - eval/intent
+      - eval/results.py
+      - eval/stats.py
+      - eval/control/demos.py
+      - eval/imitate/scenes.py
+      - eval/imitate/tasks.py
+      - eval/imitate/instructions
+      - pipeline/video.py
+      - eval/__init__.py
+      - eval/__main__.py
+      - eval/control/__init__.py
+      - eval/features.py
+      - eval/featurizer.py
+      - eval/images.py
+      - eval/imitate/__init__.py
+      - eval/imitate/credit.py
+      - eval/imitate/waypoints.py
+      - models
+      - pipeline/__init__.py
+      - pipeline/io.py
+      - pipeline/layout.py
+      - pipeline/errors.py
+      - pipeline/reasons.py
+      - pipeline/sample/__init__.py
+      - pipeline/sample/build.py
+      - pipeline/sample/captions.py
+      - pipeline/sample/files.py
+      - pipeline/sample/plan.py
+      - pipeline/sample/render.py
+      - pipeline/sample/rollout.py
     params:
       - params.yaml: [evaluate.profile]
     outs:
