@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import zlib
 
 import numpy as np
@@ -120,12 +121,16 @@ def _with_metrics(row, metrics):
     return {**row, "metrics": {m: {"mean": 0.5, "ci95": [0.4, 0.6], "n": 5} for m in metrics}}
 
 
-def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
-    from eval.claims.report import CONTROL, IMITATE, MODELS, PROBES, build
-    runs, res, base, out = tmp_path / "runs", tmp_path / "res", tmp_path / "base", tmp_path / "out"
+def _results_tree(tmp_path):
+    """runs/, res/ and base/ of a synthetic claims run: every model's init evaluated, and
+    probe-short's init the same bytes as v-cond's."""
+    from eval.claims.report import CONTROL, IMITATE, MODELS, PROBES
+    runs, res, base = tmp_path / "runs", tmp_path / "res", tmp_path / "base"
     synth = Synthetic()
     for m in {*MODELS, *PROBES}:
         (runs / m / "csv").mkdir(parents=True)
+        (runs / m / "init").mkdir()
+        (runs / m / "init" / "model.safetensors").write_bytes(b"v-cond" if m == "probe-short" else m.encode())
         with open(runs / m / "csv" / "metrics.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["epoch", "step", "train/recon_step", "train/lm_step", "train/mlm_step"])
@@ -150,10 +155,39 @@ def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
                                                              for n, r in scorers.items()}))
     (res / "intent" / "details.json").write_text(json.dumps({"models": {n: {} for n in scorers}}))
     (res / "intent" / "items.json").write_text(json.dumps({n: r["items"] for n, r in scorers.items()}))
-    claims = build(Results(runs, res, base), out, "header line")
+    return Results(runs, res, base)
+
+
+def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
+    from eval.claims.report import build
+    out = tmp_path / "out"
+    claims = build(_results_tree(tmp_path), out, "header line")
     assert json.loads((out / "claims.json").read_text()) == claims
     text = (out / "report.md").read_text()
     assert "header line" in text and all(f"`{c['id']}`" in text for c in claims)
     assert "low > 0" in text and "high < E" in text                      # the verdict rule is written out
     for fig in ("reconstruction", "language", "grasp", "refer", "control", "imitate", "intent"):
         assert (out / "figures" / f"{fig}.png").stat().st_size > 1000
+
+
+def test_report_reads_only_the_listed_initialisations_and_reuses_a_checked_shared_one(tmp_path):
+    from eval.claims.__main__ import main
+    from eval.claims.report import MODELS
+    results, out = _results_tree(tmp_path), tmp_path / "out"
+    for task in ("grasp", "refer"):
+        for m in MODELS:
+            if m not in ("v-cond", "r-mvp"):
+                shutil.rmtree(results.results / task / "init" / m)
+        shutil.rmtree(results.results / task / "init" / "probe-short")      # stands in: v-cond's
+    params = tmp_path / "params.yaml"
+    params.write_text("claims_eval:\n  init: [v-cond, r-mvp]\n")
+    argv = ["--runs", str(results.runs), "--results", str(results.results), "--baselines", str(results.baselines),
+            "--out", str(out), "--params", str(params)]
+    assert main(argv) == 0
+    text = (out / "report.md").read_text()
+    grasp = text.split("## grasp: trained vs own initialisation")[1]
+    vdual = next(line for line in grasp.splitlines() if line.startswith("| v-dual |"))
+    assert [c.strip() for c in vdual.split("|")[2:6]][1:3] == ["–", "–"]   # no own init, no trained - init
+    assert main(argv[:-2]) == 2                        # default: all seven, and v-dual's init is missing
+    (results.runs / "probe-short" / "init" / "model.safetensors").write_bytes(b"other")
+    assert main(argv) == 2                             # a probe init that is not v-cond's is not reused

@@ -1,5 +1,5 @@
 """python -m eval.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
-[--out results/claims] [--header TEXT]: the claims experiment's verdicts, report and figures."""
+[--out results/claims] [--header TEXT] [--params FILE | --init MODEL ...]: the claims experiment's verdicts, report and figures."""
 from __future__ import annotations
 
 import argparse
@@ -7,8 +7,10 @@ import json
 import sys
 from pathlib import Path
 
+import yaml
+
 from .catalog import Results
-from .report import build
+from .report import MODELS, build
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -18,10 +20,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baselines", type=Path, default=Results.baselines)
     ap.add_argument("--out", type=Path, default=Path("results/claims"))
     ap.add_argument("--header", default="", help="text under the title (the command and commit that made it)")
+    ap.add_argument("--init", nargs="*", default=list(MODELS), metavar="MODEL",
+                    help="the models whose own random initialisation was evaluated (default: all seven)")
+    ap.add_argument("--params", type=Path, help="read --init from this file's claims_eval.init (the experiment's params)")
     a = ap.parse_args(argv)
     try:
-        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header)
-    except (FileNotFoundError, KeyError, ValueError, json.JSONDecodeError) as e:
+        init = a.init if a.params is None else yaml.safe_load(a.params.read_text())["claims_eval"]["init"]
+        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header, tuple(init))
+    except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError, yaml.YAMLError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps({c["id"]: c["verdict"] for c in claims}, indent=1))

@@ -17,6 +17,7 @@ from .catalog import CLAIMS, Results
 
 MODELS = ("v-cond", "v-cond-nolang", "v-dual", "v-gen", "r-mvp", "r-r3m-vit", "r-m3ae")
 PROBES = ("probe-short", "v-cond", "probe-wide")
+SAME_INIT = {"probe-short": "v-cond"}   # same seed and shape: one initialisation, evaluated once
 CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r-mvp-cls")
 IMITATE = ("v-cond", "v-dual", "v-gen")
 BASELINES = eval_report.BASELINES
@@ -38,13 +39,28 @@ def _cell(m: dict | None) -> str:
     return "–" if m is None else eval_report._cell(m)
 
 
-def _rows(results: Results, task: str) -> dict[str, dict]:
-    """Every row of one task: models (trained, then `<model> init`), then the baselines."""
+def init_of(results: Results, run: str) -> str:
+    """The run whose `init` evaluation stands for `run`'s: itself, or the SAME_INIT run after checking
+    that both initialisations are the same bytes."""
+    other = SAME_INIT.get(run)
+    if other is None:
+        return run
+    files = [sorted((results.runs / r / "init").glob("*.safetensors")) for r in (run, other)]
+    if not files[0] or [f.name for f in files[0]] != [f.name for f in files[1]] or any(
+            a.read_bytes() != b.read_bytes() for a, b in zip(*files)):
+        raise ValueError(f"{results.runs / run / 'init'} is not the same initialisation as "
+                         f"{results.runs / other / 'init'}: evaluate it (experiments/claims/params.yaml probe_init)")
+    return other
+
+
+def _rows(results: Results, task: str, init: tuple[str, ...]) -> dict[str, dict]:
+    """Every row of one task: models (trained, then `<model> init` for those in `init`), then the baselines."""
     rows: dict[str, dict] = {}
     if task in ("grasp", "refer"):
-        for weights, suffix in (("export", ""), ("init", " init")):
-            for m in MODELS:
-                rows[m + suffix] = results.row(task, m, weights)
+        for m in MODELS:
+            rows[m] = results.row(task, m)
+        for m in init:
+            rows[m + " init"] = results.row(task, m, "init")
         for b in BASELINES[task]:
             rows[b] = effects.read_row(results.baselines / task / b)
     elif task == "control":
@@ -65,10 +81,11 @@ def _transfer_table(task: str, rows: dict) -> list[str]:
     h = HEADLINE[task]
     lines = ["| model | trained | own init | trained - init | trained - random |", "|---|---|---|---|---|"]
     for m in MODELS:
-        t, i, r = rows[m], rows[m + " init"], rows["random"]
-        d_init = effects.difference(t, i, h)
+        t, i, r = rows[m], rows.get(m + " init"), rows["random"]
+        d_init = effects.difference(t, i, h) if i else None
         d_rand = effects.difference(t, r, h)
-        lines.append(f"| {m} | {_cell(t['metrics'][h])} | {_cell(i['metrics'][h])} | {_cell(d_init)} | {_cell(d_rand)} |")
+        lines.append(f"| {m} | {_cell(t['metrics'][h])} | {_cell(i and i['metrics'][h])} | {_cell(d_init)} "
+                     f"| {_cell(d_rand)} |")
     lines += ["", "| baseline | " + eval_report.LABELS[h] + " |", "|---|---|"]
     lines += [f"| {b} | {_cell(rows[b]['metrics'][h])} |" for b in BASELINES[task] if b in rows]
     return lines
@@ -90,7 +107,7 @@ def _probe_table(results: Results) -> list[str]:
         cells = [p, str(m["steps"]), f"{m.get('val/recon', float('nan')):.4f}"]
         for task in ("grasp", "refer"):
             h = HEADLINE[task]
-            t, i = results.row(task, p), results.row(task, p, "init")
+            t, i = results.row(task, p), results.row(task, init_of(results, p), "init")
             cells += [_cell(t["metrics"][h]), _cell(i["metrics"][h]), _cell(effects.difference(t, i, h))]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -151,11 +168,15 @@ def copy_intent_curves(results: Results, figures: Path) -> list[str]:
     return names
 
 
-def build(results: Results, out: Path, header: str = "") -> list[dict]:
+def build(results: Results, out: Path, header: str = "", init: tuple[str, ...] = MODELS) -> list[dict]:
+    """`init`: the models whose own initialisation was evaluated (experiments/claims/params.yaml claims_eval.init)."""
+    unknown = sorted(set(init) - set(MODELS))
+    if unknown:
+        raise ValueError(f"--init {' '.join(unknown)}: not a claims model ({', '.join(MODELS)})")
     claims = judge(results)
     write_json(out / "claims.json", claims)
     figures = out / "figures"
-    rows = {task: _rows(results, task) for task in ("grasp", "refer", "control", "imitate", "intent")}
+    rows = {task: _rows(results, task, tuple(init)) for task in ("grasp", "refer", "control", "imitate", "intent")}
     curve_figure(results, ("v-cond", "v-cond-nolang", "r-mvp"), {m: "train/recon_step" for m in MODELS},
                  "reconstruction loss", figures / "reconstruction.png")
     curve_figure(results, ("v-gen", "r-m3ae"), {"v-gen": "train/lm_step", "r-m3ae": "train/mlm_step"},

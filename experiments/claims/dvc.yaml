@@ -122,10 +122,10 @@ stages:
       - runs/claims/${item.run.name}/metrics.json:
           cache: false
 
-  claims-probe-evaluate:  # grasp and refer of each probe run and its initialisation, at its own resolution
+  claims-probe-evaluate: &probe-evaluate   # grasp and refer of each probe run, at its own resolution
     matrix:
       run: ${probe}
-      weights: ${claims_eval.weights}
+      weights: [export]
       task: ${claims_eval.tasks}
     wdir: ../..
     cmd: >-
@@ -164,10 +164,17 @@ stages:
       - results/claims/eval/${item.task}/${item.weights}/${item.run.name}/metrics.json:
           cache: false
 
-  claims-evaluate:       # grasp and refer of every trained model and of its own initialisation
+  claims-probe-init:     # ... and of its own initialisation (the probe-evaluate stage over probe_init)
+    <<: *probe-evaluate
+    matrix:
+      run: ${probe_init}
+      weights: [init]
+      task: ${claims_eval.tasks}
+
+  claims-evaluate: &evaluate   # grasp and refer of every trained model
     matrix:
       model: ${pretrain.models}
-      weights: ${claims_eval.weights}
+      weights: [export]
       task: ${claims_eval.tasks}
     wdir: ../..
     cmd: >-
@@ -205,6 +212,13 @@ stages:
           cache: false
       - results/claims/eval/${item.task}/${item.weights}/${item.model}/metrics.json:
           cache: false
+
+  claims-evaluate-init:  # ... and of the own random initialisation of claims_eval.init
+    <<: *evaluate
+    matrix:
+      model: ${claims_eval.init}
+      weights: [init]
+      task: ${claims_eval.tasks}
 
   claims-control:        # single-task control of the trained models, MAP / mean / CLS pooling
     foreach: ${claims_eval.control}
@@ -389,7 +403,7 @@ stages:
     wdir: ../..
     cmd: >-
       python -m eval.claims --runs runs/claims --results results/claims/eval --baselines results/eval
-      --out results/claims --header "Made by \`dvc repro experiments/claims/dvc.yaml\` at commit
+      --out results/claims --params experiments/claims/params.yaml --header "Made by \`dvc repro experiments/claims/dvc.yaml\` at commit
       $(git rev-parse --short HEAD 2>/dev/null || echo unknown) (the README's Claims section says how long it took)"
     deps:
       - runs/claims/v-cond/metrics.json
@@ -410,6 +424,8 @@ stages:
       - runs/claims/probe-short/csv/metrics.csv
       - runs/claims/probe-wide/metrics.json
       - runs/claims/probe-wide/csv/metrics.csv
+      - runs/claims/probe-short/init       # the report checks it is v-cond's, whose evaluation it reuses
+      - runs/claims/v-cond/init
       - results/claims/eval
       - results/eval/grasp/oracle/items.json
       - results/eval/grasp/random/items.json
@@ -429,6 +445,8 @@ stages:
       - eval/__init__.py
       - pipeline/__init__.py
       - pipeline/io.py
+    params:
+      - experiments/claims/params.yaml: [claims_eval.init]
     outs:
       - results/claims/claims.json:
           cache: false

@@ -20,11 +20,14 @@ pretrain:                   # train/configs/claims/<model>.yaml: one size, one r
 probe:                      # the scaling probe beside the main v-cond run: train/configs/claims/<name>.yaml
   - {name: probe-short, resolution: 224}
   - {name: probe-wide, resolution: 112}
+probe_init:                 # probes whose own initialisation is evaluated: probe-short's is v-cond's (same seed and
+  - {name: probe-wide, resolution: 112}   # shape; the report checks the bytes), so it is not evaluated twice
 
 claims_eval:
   tasks: [grasp, refer]
   seeds: 4                  # grasp / refer head seeds: 4 take as long as 3 on 2 workers (the root's baselines run 5)
-  weights: [export, init]   # every trained model and its own random initialisation
+  init: [v-cond, r-mvp]     # models whose own random initialisation is evaluated beside them (the acceptance pair;
+                            # all seven took 14 more evaluations, ~15 min: README "Claims")
   control_args: --seeds 0 1 2 --episodes 5    # over the sample profile: 15 held-out episodes a run
   control:                  # model (a run under runs/claims) and the extractor pooling its tokens
     v-cond: {model: v-cond, extractor: map}
