@@ -76,6 +76,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from models import draws
 from models.blocks import Block, RMSNorm, attention_mask, reference_init
 from models.config import ModelConfig
 from models.features import Encoded, frames_of
@@ -212,7 +213,7 @@ class M3AE(nn.Module):
                                                        generator=generator)
         text_noise = batch.get("text_noise")
         if text_noise is None:
-            text_noise = torch.rand(B, L, device=device, generator=generator)
+            text_noise = draws.rand(B, L, device=device, generator=generator)
         candidate = real & (ids != CLS_ID) & (ids != SEP_ID)
         n = candidate.sum(dim=1)
         n_keep = torch.floor(n.double() * (1 - self.text_mask_ratio) + 1e-9).long()

@@ -6,6 +6,8 @@ import math
 import torch
 import torch.nn as nn
 
+from . import draws
+
 
 class PatchEmbed(nn.Module):
     """Conv (kernel = stride = patch) 3 -> D, flattened row-major over the grid: [B, 3, H, W] -> [B, N, D]."""
@@ -70,7 +72,7 @@ def random_masking(n: int, batch: int, ratio: float, device=None, noise: torch.T
     """
     n_keep = int(n * (1 - ratio))
     if noise is None:
-        noise = torch.rand(batch, n, device=device, generator=generator)
+        noise = draws.rand(batch, n, device=device, generator=generator)
     elif noise.shape != (batch, n):
         raise ValueError(f"noise must be [{batch}, {n}], got {tuple(noise.shape)}")
     shuffle = torch.argsort(noise, dim=1)

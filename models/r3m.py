@@ -21,6 +21,7 @@ import math
 import torch
 import torch.nn as nn
 
+from . import draws
 from .blocks import Block, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
@@ -63,8 +64,7 @@ def similarity(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 def permutations(n: int, count: int, device, generator: torch.Generator | None = None) -> list[torch.Tensor]:
     """`count` random permutations of the batch (an example may be paired with itself, as in the reference)."""
-    where = generator.device if generator is not None else device
-    return [torch.randperm(n, generator=generator, device=where).to(device) for _ in range(count)]
+    return [draws.randperm(n, device=device, generator=generator) for _ in range(count)]
 
 
 def tcn_loss(zi, zj, zk, perms, eps: float = 1e-8) -> tuple[torch.Tensor, torch.Tensor]:

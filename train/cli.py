@@ -20,6 +20,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from .datamodule import PretrainData
 from .module import PretrainModule
 from .needs import RunError
+from .throughput import Throughput
 
 BASE = "base.yaml"
 DEFAULTS = {"reload_dataloaders_every_n_epochs": 1, "use_distributed_sampler": False, "accelerator": "cpu",
@@ -65,7 +66,9 @@ class PretrainCLI(LightningCLI):
                 if isinstance(cb, ModelCheckpoint) and cb.dirpath is None:
                     steps = getattr(cb, "_every_n_train_steps", 0) > 0
                     cb.dirpath = str(Path(root).resolve() / "checkpoints" / ("steps" if steps else ""))
-        return super().instantiate_trainer(**kwargs)
+        trainer = super().instantiate_trainer(**kwargs)
+        trainer.callbacks.append(Throughput(patch=self.model.cfg.patch))
+        return trainer
 
     def after_fit(self) -> None:
         t, m = self.trainer, self.model

@@ -6,6 +6,7 @@ the resumed epoch starts at the next unseen example (of the next epoch, for a fi
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import lightning as L
@@ -22,14 +23,16 @@ from .needs import DataNeeds, RunError
 
 class PretrainData(L.LightningDataModule):
     def __init__(self, manifests: str = "manifests", shards: str = "shards", batch_size: int = 8,
-                 num_workers: int = 0, features: bool = True, validate: bool = True, seed: int = 0,
-                 frame_rule: str | None = None, preprocess: str | None = None):
+                 num_workers: int | None = 0, features: bool = True, validate: bool = True, seed: int = 0,
+                 frame_rule: str | None = None, preprocess: str | None = None, pin_memory: bool | None = None):
         """What the model determines (example kind, alpha, resolution, captions, pixel scaling) comes
         from `connect()`, which the training module calls in its `setup`. `features`: read
         the frozen LM's cached features (`pipeline embed`) where the model uses them, instead of
         running the LM every step. `frame_rule` (paper | reference) and `preprocess` (v2 | v1): what
         the recipe requires of the index and the shards (checked against what those stages recorded;
-        None accepts either)."""
+        None accepts either). `num_workers` None: the CPUs this process may use, shared among the
+        node's devices, one left for the training process (at most 16). `pin_memory` None: on when
+        training on a GPU."""
         super().__init__()
         self.save_hyperparameters()
         self.needs: DataNeeds | None = None
@@ -70,12 +73,21 @@ class PretrainData(L.LightningDataModule):
         return EpochDataset(h.manifests, h.shards, epoch, n.kind, self.transform, n.captions,
                             self.use_features, n.alpha, n.n_patches, h.seed)
 
+    def workers(self) -> int:
+        if self.hparams.num_workers is not None:
+            return self.hparams.num_workers
+        t = self.trainer
+        local = t.num_devices if t is not None else 1
+        return max(0, min(16, len(os.sched_getaffinity(0)) // max(1, local) - 1))
+
     def _loader(self, ds: EpochDataset, train: bool, start: int = 0) -> DataLoader:
         t = self.trainer
         rank, world = (t.global_rank, t.world_size) if t is not None else (0, 1)
+        pin = self.hparams.pin_memory
+        if pin is None:
+            pin = t is not None and t.strategy.root_device.type == "cuda"
         return DataLoader(ds, batch_size=self.hparams.batch_size, sampler=EpochSampler(len(ds), rank, world, start),
-                          num_workers=self.hparams.num_workers, drop_last=train,
-                          persistent_workers=False, pin_memory=False)
+                          num_workers=self.workers(), drop_last=train, pin_memory=pin)
 
     def train_dataloader(self) -> DataLoader:
         epoch = self.trainer.current_epoch if self.trainer else 0

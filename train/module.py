@@ -8,11 +8,10 @@ uses the warm-up's first value, not 0 as in the reference).
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
+from typing import Literal
 
 import lightning as L
-from lightning.pytorch.loggers import CSVLogger
 import torch
 
 import models
@@ -27,7 +26,8 @@ class PretrainModule(L.LightningModule):
                  warmup_epochs: float = 20, weight_decay: float = 0.05, betas: tuple[float, float] = (0.9, 0.95),
                  optimizer: str = "adamw", schedule: str = "cosine", decay_tokens: bool = False,
                  effective_batch: int | None = None, export_dir: str | None = None, metrics_file: str | None = None,
-                 seed: int = 0, compile: bool = False, export_init: bool = False, **config):
+                 seed: int = 0, compile: bool = False, export_init: bool = False,
+                 matmul_precision: Literal["highest", "high", "medium"] = "highest", **config):
         """`model` names a preset (`models.PRESETS`); every `ModelConfig` field can override it
         (`config`, e.g. mask_ratio=0.5; LightningCLI: `--model.mask_ratio 0.5`) and the exported
         config.json records the result. `lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam,
@@ -36,14 +36,15 @@ class PretrainModule(L.LightningModule):
         transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU): 10-25 % off a ViT-S
         Voltron step (benchmarks/model_step_time.py). `export_init` also exports the weights before the
         first step to `init/` beside the export: the model's own random initialisation, the baseline
-        a trained model must beat (results/claims)."""
+        a trained model must beat (results/claims). `matmul_precision`: torch.set_float32_matmul_precision
+        ("high" lets fp32 matrix products use TF32 on Ampere and later GPUs; "highest" on CPU changes nothing)."""
         super().__init__()
         self.save_hyperparameters()
         self.cfg = models.config.overridden(model, models.config.Overrides(**config))
         self.net = models.build(self.cfg)
         if compile:
             models.compile_blocks(self.net)
-        self._t0 = None
+        self.flops_per_batch: int | None = None     # train/throughput.py counts them on the first batch
         self.steps_this_fit = 0
 
     @property
@@ -53,6 +54,7 @@ class PretrainModule(L.LightningModule):
 
     def setup(self, stage: str) -> None:
         """The data module reads what this model needs (kind, alpha, resolution, language, ...)."""
+        torch.set_float32_matmul_precision(self.hparams.matmul_precision)
         dm = self.trainer.datamodule if self.trainer is not None else None
         if hasattr(dm, "connect"):
             dm.connect(self.data_needs)
@@ -79,13 +81,6 @@ class PretrainModule(L.LightningModule):
         n = batch["frames"].shape[0]
         self._log_terms(out, "train", n)
         self.log("train/lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False)
-        if self._t0 is not None:
-            dt = time.perf_counter() - self._t0
-            rate = {"train/examples_per_s": n * self.trainer.world_size / max(dt, 1e-9)}
-            for logger in self.loggers:       # not the CSV: `dvc plots` hashes it, and timings vary run to run
-                if not isinstance(logger, CSVLogger):
-                    logger.log_metrics(rate, step=self.global_step)
-        self._t0 = time.perf_counter()
         return out["loss"]
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:

@@ -14,13 +14,14 @@ model:
   warmup_epochs: 20
   effective_batch: 1024
   compile: true             # models.compile_blocks: fused norms/activations around the GEMMs
+  matmul_precision: high    # TF32 for what bf16 autocast leaves in fp32
   decay_tokens: true        # the reference decays learned tokens and frame embeddings too (notes section 3)
   reference_compat: true    # the reference's attention masks and loss counts (models/voltron.py, r3m.py)
 data:
   manifests: manifests
   shards: shards
   batch_size: 128
-  num_workers: 8
+  num_workers: null         # the CPUs per device, less one (train/datamodule.py); pinned memory on GPUs
   frame_rule: reference     # first frame in the first 20 %, last in the last 20 % (notes section 4.1)
   preprocess: v1            # 246 x 246 resize, one random 224 crop per clip (notes section 4.3)
 trainer:
@@ -28,7 +29,8 @@ trainer:
   devices: 8
   num_nodes: 1
   strategy: ddp
-  precision: 32             # or bf16-mixed
+  precision: bf16-mixed     # 32 for full fp32 (then TF32 as matmul_precision says)
+  deterministic: false      # the sample recipes stay deterministic; here cuDNN and SDPA pick their fastest kernels
   max_epochs: 400           # the one epoch count: the schedule reads it too
   log_every_n_steps: 50
   callbacks:
