@@ -35,8 +35,11 @@ SCHEMA = pa.schema([("epoch", pa.int32()), ("kind", pa.string()), ("position", p
 
 @dataclass(frozen=True)
 class Clips:
-    ids: np.ndarray        # object array of clip ids, in manifest order
+    ids: pa.Array          # clip ids, in manifest order (Arrow strings: no Python object per clip)
     n_frames: np.ndarray
+
+    def head(self, n: int) -> "Clips":
+        return Clips(self.ids.slice(0, n), self.n_frames[:n])
 
 
 def epoch_name(e: int) -> str:
@@ -46,12 +49,20 @@ def epoch_name(e: int) -> str:
 
 def decoded_clips(manifests: Path, split: str) -> Clips:
     """Clips of `split` that made it into the shards, with their decoded frame counts."""
-    clips = read_parquet(clips_path(manifests)).select(["id", "split"])
-    frames = read_parquet(frames_path(manifests)).group_by("id").aggregate([("frame", "count")])
-    counts = dict(zip(frames.column("id").to_pylist(), frames.column("frame_count").to_pylist()))
-    ids = [i for i, s in zip(clips.column("id").to_pylist(), clips.column("split").to_pylist())
-           if s == split and i in counts]
-    return Clips(np.array(ids, dtype=object), np.array([counts[i] for i in ids], dtype=np.int64))
+    clips = read_parquet(clips_path(manifests), columns=["id", "split"])
+    frames = read_parquet(frames_path(manifests), columns=["id"]).group_by("id").aggregate([("id", "count")])
+    ids = clips.filter(pc.equal(clips.column("split"), split)).column("id").combine_chunks()
+    at = pc.index_in(ids, value_set=frames.column("id").combine_chunks())
+    kept = pc.is_valid(at)
+    counts = frames.column("id_count").combine_chunks().take(at.filter(kept))
+    return Clips(ids.filter(kept), counts.to_numpy().astype(np.int64))
+
+
+def _frame_lists(frames: np.ndarray) -> pa.Array:
+    """[M, k] frame indices as a list<int32> column without a Python list per row."""
+    m, k = frames.shape
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, m * k + 1, k, dtype=np.int32)),
+                                    pa.array(frames.reshape(-1).astype(np.int32)))
 
 
 def examples(rng: np.random.Generator, clips: Clips, epoch: int, mode: str) -> pa.Table:
@@ -71,10 +82,10 @@ def examples(rng: np.random.Generator, clips: Clips, epoch: int, mode: str) -> p
         m = len(order)
         parts.append(pa.table({
             "epoch": pa.array(np.full(m, epoch), pa.int32()),
-            "kind": pa.array([kind] * m, pa.string()),
+            "kind": pa.array([kind], pa.string()).take(pa.array(np.zeros(m, dtype=np.int64))),
             "position": pa.array(np.arange(m), pa.int64()),
-            "id": pa.array(clips.ids[clip_idx[order]].tolist(), pa.string()),
-            "frames": pa.array(frames[order].astype(np.int32).tolist(), pa.list_(pa.int32())),
+            "id": clips.ids.take(pa.array(clip_idx[order])),
+            "frames": _frame_lists(frames[order]),
             "u": pa.array(u, pa.float64()),
         }, schema=SCHEMA))
     return pa.concat_tables(parts)
@@ -114,7 +125,7 @@ def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", va
                       chunksize=1))
     if part.owns(0):
         val = decoded_clips(manifests, "validation")
-        val = Clips(val.ids[:val_clips], val.n_frames[:val_clips])
+        val = val.head(val_clips)
         rng = np.random.default_rng(np.random.SeedSequence([seed, VALIDATION_STREAM]))
         clear_stale_tmp(out / epoch_name(-1))
         write_parquet(out / epoch_name(-1), examples(rng, val, -1, mode), record(mode, seed))

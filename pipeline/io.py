@@ -51,11 +51,14 @@ def write_parquet(path: str | os.PathLike, table: pa.Table, metadata: dict[str, 
         pq.write_table(table, tmp, compression="zstd", row_group_size=1 << 20, write_statistics=True)
 
 
-def read_parquet(path: str | os.PathLike) -> pa.Table:
+def read_parquet(path: str | os.PathLike, columns: list[str] | None = None,
+                 read_dictionary: list[str] | None = None) -> pa.Table:
+    """`columns`: read only these; `read_dictionary`: read these string columns dictionary-encoded
+    (one copy of each distinct value: what a table of millions of frames needs for its clip and shard names)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist: run the stage that writes it first")
-    return pq.read_table(path)
+    return pq.read_table(path, columns=columns, read_dictionary=read_dictionary)
 
 
 def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:

@@ -47,3 +47,26 @@ def test_corrupt_or_missing_bytes_name_shard_clip_and_frame(built, tmp_path):
     with FrameStore(m, copy) as store:
         with pytest.raises(FrameError, match=rf"clip {row['id']}, frame {row['frame']}: cannot read"):
             store.frame(row["id"], row["frame"])
+
+
+def test_the_frame_table_streams_to_the_same_columns_whatever_the_batch(built):
+    import numpy as np
+    from pipeline.reader import FrameTable
+    _, m, _ = built
+    whole = FrameTable.read(m / "frames.parquet")
+    for rows in (1, 7, 12, 13):                       # clips of 12 frames: runs cut at every place
+        part = FrameTable.read(m / "frames.parquet", batch_rows=rows)
+        assert part.shard_names == whole.shard_names and part.clip_ids.equals(whole.clip_ids)
+        for name in ("shard", "offset", "size", "crc", "first", "count"):
+            assert np.array_equal(getattr(part, name), getattr(whole, name)), (rows, name)
+    assert whole.count.sum() == len(whole.offset) == pq.read_metadata(m / "frames.parquet").num_rows
+
+
+def test_a_clip_in_two_runs_of_frames_is_an_error_naming_the_file(built, tmp_path):
+    _, m, s = built
+    t = pq.read_table(m / "frames.parquet")
+    bad = tmp_path / "manifests"
+    bad.mkdir()
+    pq.write_table(t.take(list(range(3)) + list(range(20, 30)) + list(range(3, 6))), bad / "frames.parquet")
+    with pytest.raises(ValueError, match=r"frames.parquet: clip \S+ appears more than once"):
+        FrameStore(bad, s)

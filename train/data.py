@@ -13,12 +13,15 @@ waits) and can start after the examples a checkpoint has already consumed.
 """
 from __future__ import annotations
 
+import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import cv2
 import numpy as np
+import pyarrow as pa
 import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset, Sampler
@@ -27,7 +30,7 @@ from models import hub
 from pipeline.embed import language_dir
 from pipeline.io import read_parquet
 from pipeline.manifest import captions_path
-from pipeline.reader import EpochIndex, FrameError, FrameStore
+from pipeline.reader import ClipKeys, EpochIndex, FrameError, FrameStore, list_column
 
 IMAGENET_MEAN = torch.tensor(hub.IMAGENET_MEAN).view(3, 1, 1)
 IMAGENET_STD = torch.tensor(hub.IMAGENET_STD).view(3, 1, 1)
@@ -68,58 +71,118 @@ def decode_jpeg(data: bytes, where: str) -> np.ndarray:
     return img
 
 
+class TensorRows:
+    """Row i of one tensor of a safetensors file, read with one pread: the file (GBs of cached features
+    at Something-Something size) is never loaded or memory-mapped, so no process's RSS grows with it;
+    the OS page cache serves repeated reads. Layout: an 8-byte little-endian header length, the JSON
+    header (dtype, shape, data offsets per tensor), then the data (the safetensors format)."""
+
+    DTYPES = {"F16": np.float16, "BF16": None, "F32": np.float32, "I32": np.int32, "I8": np.int8}
+
+    def __init__(self, path: Path, name: str):
+        self.path = Path(path)
+        with open(self.path, "rb") as f:
+            n = int.from_bytes(f.read(8), "little")
+            header = json.loads(f.read(n))
+        if name not in header:
+            raise KeyError(f"{self.path} has no tensor {name!r}")
+        info = header[name]
+        self.dtype = np.dtype(self.DTYPES.get(info["dtype"]) or np.float32)
+        if self.DTYPES.get(info["dtype"]) is None:
+            raise ValueError(f"{self.path}: tensor {name!r} is {info['dtype']}, rows are read for "
+                             f"{sorted(k for k, v in self.DTYPES.items() if v is not None)}")
+        self.shape = tuple(info["shape"])
+        self.row_bytes = int(np.prod(self.shape[1:], dtype=np.int64)) * self.dtype.itemsize
+        self.start = 8 + n + info["data_offsets"][0]
+        self.fd = os.open(self.path, os.O_RDONLY)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, i: int) -> torch.Tensor:
+        if not 0 <= i < self.shape[0]:
+            raise IndexError(f"{self.path}: row {i} of {self.shape[0]}")
+        data = os.pread(self.fd, self.row_bytes, self.start + i * self.row_bytes)
+        if len(data) != self.row_bytes:
+            raise EOFError(f"{self.path}: row {i} is cut short (truncated file?)")
+        return torch.from_numpy(np.frombuffer(data, self.dtype).reshape(self.shape[1:]).copy())
+
+    def __del__(self):
+        if getattr(self, "fd", None) is not None:
+            os.close(self.fd)
+
+
 class Captions:
-    """Token ids, masks and (optionally) cached LM features by clip id."""
+    """Token ids, masks and (optionally) cached LM features by clip id, held as NumPy columns; the
+    features stay on disk and each row is read when asked for (`TensorRows`, opened lazily by the
+    process that reads), so no process holds them whole."""
 
     def __init__(self, manifests: Path, features: bool):
-        caps = read_parquet(captions_path(manifests))
-        self.row = {i: r for r, i in enumerate(caps.column("id").to_pylist())}
-        self.ids = torch.tensor(caps.column("input_ids").to_pylist(), dtype=torch.long)
-        self.mask = torch.tensor(caps.column("attention_mask").to_pylist(), dtype=torch.long)
-        self.features = self.feature_row = None
+        caps = read_parquet(captions_path(manifests), columns=["id", "input_ids", "attention_mask"])
+        self.keys = ClipKeys(caps.column("id"), str(captions_path(manifests)))
+        n = caps.num_rows
+        self.ids = list_column(caps.column("input_ids"))[0].astype(np.int32).reshape(n, -1)
+        self.mask = list_column(caps.column("attention_mask"))[0].astype(np.int8).reshape(n, -1)
+        self.features_path = self.feature_row = None
+        self._features, self._pid = None, None
         if features:
-            from safetensors.torch import load_file
             d = language_dir(manifests)
             if not (d / "features.safetensors").is_file():
                 raise FileNotFoundError(f"{d}/features.safetensors is missing: run `python -m pipeline embed "
                                         f"--manifests {manifests}` (the DVC stage `embed`) first")
-            self.features = load_file(str(d / "features.safetensors"))["features"]
+            self.features_path = d / "features.safetensors"
             index = read_parquet(d / "index.parquet")
-            self.feature_row = dict(zip(index.column("id").to_pylist(), index.column("row").to_pylist()))
+            rows = index.column("row").to_numpy()
+            if index.column("id").equals(caps.column("id")):          # written in captions order (pipeline/embed.py)
+                self.feature_row = rows.astype(np.int64)
+            else:
+                keys = ClipKeys(index.column("id"))
+                at = [keys.find(i) for i in caps.column("id").to_pylist()]
+                missing = [i for i, a in zip(caps.column("id").to_pylist(), at) if a is None]
+                if missing:
+                    raise KeyError(f"{d}/index.parquet has no features for clip {missing[0]} "
+                                   f"({len(missing)} clips): run `python -m pipeline embed` again")
+                self.feature_row = rows[np.array(at, dtype=np.int64)].astype(np.int64)
+        pa.default_memory_pool().release_unused()     # the tables read are gone: give their pages back
+
+    def _feature(self, row: int) -> torch.Tensor:
+        if self._features is None or self._pid != os.getpid():
+            self._features, self._pid = TensorRows(self.features_path, "features"), os.getpid()
+        return self._features[row]
 
     def item(self, clip_id: str) -> dict[str, torch.Tensor]:
-        if clip_id not in self.row:
+        r = self.keys.find(clip_id)
+        if r is None:
             raise KeyError(f"clip {clip_id} has no caption in captions.parquet")
-        r = self.row[clip_id]
-        out = {"input_ids": self.ids[r], "attention_mask": self.mask[r]}
-        if self.features is not None:
-            out["lang_features"] = self.features[self.feature_row[clip_id]].float()
+        out = {"input_ids": torch.from_numpy(self.ids[r].astype(np.int64)),
+               "attention_mask": torch.from_numpy(self.mask[r].astype(np.int64))}
+        if self.features_path is not None:
+            out["lang_features"] = self._feature(int(self.feature_row[r])).float()
         return out
+
+    def __getstate__(self):                 # the memory map is opened again where the object lands
+        return {**self.__dict__, "_features": None}
 
 
 class EpochDataset(Dataset):
     def __init__(self, manifests: str | Path, shards: str | Path, epoch: int, kind: str,
                  transform: Transform = Transform(), language: bool = True, features: bool = False,
-                 alpha: float = 0.0, n_patches: int = 0, seed: int = 0):
+                 alpha: float = 0.0, n_patches: int = 0, seed: int = 0, store: FrameStore | None = None,
+                 captions: Captions | None = None):
         """`n_patches` > 0 adds `noise`, the example's patch-masking draws, from (seed, epoch, position):
-        every model masks example k of epoch e the same way, and a resumed run draws what it would have."""
+        every model masks example k of epoch e the same way, and a resumed run draws what it would have.
+        `store` / `captions`: built once by the data module and shared by every epoch and worker."""
         if kind not in KIND_FRAMES:
             raise ValueError(f"kind must be one of {sorted(KIND_FRAMES)}, got {kind!r}")
         self.manifests, self.shards = Path(manifests), Path(shards)
         self.epoch, self.kind, self.transform, self.alpha = epoch, kind, transform, alpha
         self.n_patches, self.seed = n_patches, seed
         self.index = EpochIndex(self.manifests, epoch)
-        self.captions = Captions(self.manifests, features) if language else None
-        self._store: FrameStore | None = None        # opened lazily: one set of file handles per worker
+        self.captions = (captions or Captions(self.manifests, features)) if language else None
+        self.store = store or FrameStore(self.manifests, self.shards)
 
     def __len__(self) -> int:
         return self.index.count(self.kind)
-
-    @property
-    def store(self) -> FrameStore:
-        if self._store is None:
-            self._store = FrameStore(self.manifests, self.shards)
-        return self._store
 
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         ex = self.index.example(self.kind, k)
@@ -138,8 +201,6 @@ class EpochDataset(Dataset):
             item["noise"] = torch.from_numpy(rng.random(self.n_patches, dtype=np.float32))
         return item
 
-    def __getstate__(self):                            # file handles stay in the process that opened them
-        return {**self.__dict__, "_store": None}
 
 
 class EpochSampler(Sampler[int]):

@@ -14,9 +14,9 @@ from torch.utils.data import DataLoader
 
 from pipeline.index import epoch_name, frame_rule_of
 from pipeline.manifest import index_dir, preprocess_of
-from pipeline.reader import EpochIndex
+from pipeline.reader import EpochIndex, FrameStore
 
-from .data import EpochDataset, EpochSampler, Transform
+from .data import Captions, EpochDataset, EpochSampler, Transform
 from .features import check_features
 from .needs import DataNeeds, RunError
 
@@ -37,9 +37,10 @@ class PretrainData(L.LightningDataModule):
         self.save_hyperparameters()
         self.needs: DataNeeds | None = None
         self._resume: tuple[int, int] | None = None     # (epoch, examples consumed per rank)
+        self._shared: tuple[FrameStore, Captions | None] | None = None   # built once, for every epoch and worker
 
     def connect(self, needs: DataNeeds) -> None:
-        self.needs = needs
+        self.needs, self._shared = needs, None
         self.transform = Transform(needs.resolution, needs.normalize)
         manifests = Path(self.hparams.manifests)
         if self.use_features:
@@ -70,8 +71,12 @@ class PretrainData(L.LightningDataModule):
         if not index.is_file():
             raise RunError(f"{index} is missing: the index stage wrote fewer epochs than training asks "
                            f"for (raise index.epochs in params.yaml or lower trainer.max_epochs)")
+        if self._shared is None:
+            self._shared = (FrameStore(h.manifests, h.shards),
+                            Captions(Path(h.manifests), self.use_features) if n.captions else None)
+        store, captions = self._shared
         return EpochDataset(h.manifests, h.shards, epoch, n.kind, self.transform, n.captions,
-                            self.use_features, n.alpha, n.n_patches, h.seed)
+                            self.use_features, n.alpha, n.n_patches, h.seed, store=store, captions=captions)
 
     def workers(self) -> int:
         if self.hparams.num_workers is not None:
