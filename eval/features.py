@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
+from pipeline.progress import progress
 from safetensors.torch import load_file, save_file
 
 from models import Encoded
@@ -99,7 +100,8 @@ def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | Non
     """Run the frozen backbone over items 0..n_items-1; `load_item(i)` -> (uint8 [3, 224, 224], text).
     `precision="bf16"` runs it under CPU bf16 autocast (ResNet-50 at 224 px: ~4x faster with AMX)."""
     tokens, masks, n_cls, grid = [], [], 0, None
-    for start in range(0, n_items, batch_size):
+    starts = range(0, n_items, batch_size)
+    for start in progress(starts, len(starts), f"features {getattr(featurizer, 'name', 'backbone')}", "batch"):
         loaded = [load_item(i) for i in range(start, min(start + batch_size, n_items))]
         x = featurizer.preprocess(torch.stack([img for img, _ in loaded]))
         texts = [t for _, t in loaded]

@@ -33,6 +33,7 @@ from .io import atomic_output, clear_stale_tmp, read_parquet, sha256_file, write
 from .manifest import (FRAMES, REJECTS, clips_path, decode_rejects_path, frames_path, preprocess_of,  # noqa: F401
                        rejects_path)
 from .parts import Part, parallel_map
+from .progress import progress
 from .reasons import Reason
 from .tario import TarWriter
 from .video import VideoError, iter_frames
@@ -198,8 +199,9 @@ def decode(root: Path, manifests: Path, shards: Path, cfg: DecodeConfig = Decode
     clips = read_parquet(clips_path(manifests))
     jobs = list(enumerate(plan(clips, cfg.clips_per_shard)))
     shards.mkdir(parents=True, exist_ok=True)
-    written = sum(parallel_map(partial(_job, root=root, shards=shards, cfg=cfg), part.select(jobs), workers,
-                               chunksize=1))
+    mine = part.select(jobs)
+    written = sum(progress(parallel_map(partial(_job, root=root, shards=shards, cfg=cfg), mine, workers, chunksize=1),
+                           len(mine), "decode" + ("" if part.whole else f" {part.tag}"), "shard"))
     sides = [verified_sidecar(shards, k, fingerprint(cfg, c), full=False) for k, c in jobs]
     if any(side is None for side in sides):
         print(f"decode {part.tag}: {written} shard(s) written; merge runs once all parts have finished")

@@ -17,6 +17,7 @@ import pyarrow as pa
 
 from .io import atomic_output, read_parquet, write_parquet
 from .manifest import captions_path
+from .progress import progress
 
 INDEX = pa.schema([("id", pa.string()), ("row", pa.int32())])
 
@@ -47,7 +48,9 @@ def embed(manifests: Path, language: str = "minilm", batch_size: int = 64, threa
     uid, umask = torch.from_numpy(ids[pick]), torch.from_numpy(mask[pick])
     torch.set_num_threads(threads)
     lm = FrozenLanguageModel(language)
-    feats = torch.cat([lm(uid[i:i + batch_size], umask[i:i + batch_size]) for i in range(0, len(uid), batch_size)]
+    starts = range(0, len(uid), batch_size)
+    feats = torch.cat([lm(uid[i:i + batch_size], umask[i:i + batch_size])
+                       for i in progress(starts, len(starts), "embed", "batch")]
                       ) if len(uid) else torch.zeros(0, ids.shape[1] if ids.size else 0, lm.dim)
     out = language_dir(Path(manifests))
     out.mkdir(parents=True, exist_ok=True)

@@ -24,6 +24,7 @@ import pyarrow.compute as pc
 from .io import clear_stale_tmp, read_parquet, write_parquet
 from .manifest import clips_path, decode_rejects_path, frames_path, index_dir, schema_record
 from .parts import Part, parallel_map
+from .progress import progress
 from .sampling import MODES, quintets
 
 KINDS = ("single", "pair", "quintet")
@@ -121,8 +122,8 @@ def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", va
     if len(train.ids) == 0:
         raise ValueError(f"no decoded training clips in {manifests}: run ingest and decode first")
     mine = [e for e in range(epochs) if part.owns(e)]
-    list(parallel_map(partial(_write_epoch, clips=train, out=out, seed=seed, mode=mode), mine, workers,
-                      chunksize=1))
+    list(progress(parallel_map(partial(_write_epoch, clips=train, out=out, seed=seed, mode=mode), mine, workers,
+                               chunksize=1), len(mine), "index" + ("" if part.whole else f" {part.tag}"), "epoch"))
     if part.owns(0):
         val = decoded_clips(manifests, "validation")
         val = val.head(val_clips)

@@ -16,6 +16,7 @@ from .errors import StrictError  # noqa: F401  (re-exported: `from pipeline.inge
 from .io import sha256_file, write_parquet
 from .manifest import CLIPS, REJECTS, clips_path, parts_dir, rejects_path
 from .parts import Part, gather, parallel_map, run_key
+from .progress import progress
 from .probe import probe
 from .video import VideoError
 
@@ -63,7 +64,8 @@ def ingest(root: Path, manifests: Path, splits: tuple[str, ...] = ("train", "val
     records = L.read_records(lay, splits)
     mine = part.select(records)
     fn = partial(_probe_record, root=root, video_dir=lay.video_dir, min_frames=min_frames)
-    rows = list(parallel_map(fn, mine, workers, chunksize=8))
+    desc = "ingest" + ("" if part.whole else f" {part.tag}")
+    rows = list(progress(parallel_map(fn, mine, workers, chunksize=8), len(mine), desc, "clip"))
     clips, rejects = _tables(rows)
     if not part.whole:
         key = run_key(root.resolve(), splits, min_frames, *(sha256_file(p) for p in lay.split_files.values()),
