@@ -7,7 +7,7 @@ Runs INSIDE the reference venv (tests/reference/setup_ref_env.sh), with libgomp 
 
 What is timed: ``torch.manual_seed(mask_seed)`` (outside the clock), then ``loss = model(...)[0]; loss.backward()``
 (inside the clock), then ``zero_grad(set_to_none=True)`` (outside). Models in ``train()`` mode (the frozen
-DistilBERT is forced to eval by the reference itself), fp32, ``torch.set_num_threads(--threads)`` (2), no optimizer
+DistilBERT is forced to eval by the reference itself), fp32 (``--precision bf16``: the forward under CPU bf16 autocast), ``torch.set_num_threads(--threads)`` (2), no optimizer
 step. ViT-S at full depth by default: encoder 12 x 384 / 6 heads, decoder 6 x 192 / 6 heads (R3M: 12 x 384,
 5 frames per example); random init after ``torch.manual_seed(1)``; language model = a local DistilBERT folder
 (real shapes and uncased vocab, random weights; built at --lm-dir if missing, from --vocab).
@@ -157,9 +157,13 @@ def forward_fn(model_id: str, model, x: dict):
     raise ValueError(model_id)
 
 
-def time_model(model_id: str, model, x: dict, steps: int, warmup: int) -> dict:
+def time_model(model_id: str, model, x: dict, steps: int, warmup: int, precision: str = "fp32") -> dict:
     model.train()
-    fwd = forward_fn(model_id, model, x)
+    inner = forward_fn(model_id, model, x)
+
+    def fwd():
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            return inner().float()
     mask_seed = int(x["mask_seed"])
     times, losses = [], []
     for _ in range(warmup + steps):
@@ -189,6 +193,8 @@ def main(argv=None) -> int:
     ap.add_argument("--depth", type=int, default=12, help="encoder blocks")
     ap.add_argument("--decoder-depth", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--precision", choices=["fp32", "bf16"], default="fp32",
+                    help="bf16: the forward under CPU bf16 autocast (backward follows it)")
     ap.add_argument("--lm-dir", type=Path, default=Path("/tmp/voltron-ref-distilbert"),
                     help="local DistilBERT folder (built here from --vocab if missing)")
     ap.add_argument("--vocab", default=rm.default_vocab(), help="uncased BERT vocab.txt, to build --lm-dir")
@@ -222,7 +228,7 @@ def main(argv=None) -> int:
         model = build(model_id, lm_dir, args.lm_dir.parent / "hf-cache", args.depth, args.decoder_depth)
         n_params = sum(p.numel() for n, p in model.named_parameters() if not n.startswith("lm."))
         before = gemm_gflops()
-        r = time_model(model_id, model, x, args.steps, args.warmup)
+        r = time_model(model_id, model, x, args.steps, args.warmup, args.precision)
         r["gemm_gflops"] = [before, gemm_gflops()]
         r["params"] = n_params
         results[model_id] = r

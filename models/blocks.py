@@ -1,5 +1,7 @@
 """Transformer building blocks: the Voltron block (RMSNorm, SwishGLU, LayerScale) and the standard ViT
-block (LayerNorm, GELU), both pre-norm, with attention through `F.scaled_dot_product_attention`.
+block (LayerNorm, GELU), both pre-norm, with attention through `attend`: PyTorch's
+`F.scaled_dot_product_attention`, except under reduced precision on a CPU, where its kernels are
+2-4x slower than plain batched matrix products (benchmarks/model_step_time.py) and `attend` uses those.
 
 Masks. `attention_mask(keep, ...)` builds what every block takes from a [B, N] bool "keep" vector:
 by default a real key-padding mask (no query attends to a padded key). With `reference_compat` it
@@ -24,6 +26,17 @@ def reference_init(m: nn.Module) -> None:
     elif isinstance(m, nn.LayerNorm):
         nn.init.ones_(m.weight)
         nn.init.zeros_(m.bias)
+
+
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """softmax(q k^T / sqrt(d) + mask) v for [B, H, N, d] inputs; `mask` as SDPA's (bool: True = may attend,
+    or additive). SDPA everywhere but bf16/fp16 on a CPU (see the module docstring)."""
+    if q.device.type != "cpu" or q.dtype not in (torch.bfloat16, torch.float16):
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+    scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-2, -1)
+    if mask is not None:
+        scores = scores.masked_fill(~mask, float("-inf")) if mask.dtype == torch.bool else scores + mask
+    return scores.softmax(-1).to(v.dtype) @ v
 
 
 class RMSNorm(nn.Module):
@@ -87,7 +100,7 @@ class Attention(nn.Module):
             # same row and gradients; an additive dtype-min mask through SDPA gives the same forward but
             # leaks q/k gradients and (CPU, torch 2.13) a wrong value gradient for such rows.
             q, mask = q * mask, None
-        return self.merge_heads(F.scaled_dot_product_attention(q, k, v, attn_mask=mask))
+        return self.merge_heads(attend(q, k, v, mask))
 
 
 class Block(nn.Module):
@@ -126,9 +139,8 @@ class Block(nn.Module):
         q, k, v = self.attn.split_heads(self.pre_norm_attn(prefix))
         qw, kw, vw = self.attn.split_heads(self.pre_norm_attn(words))
         kp, vp = (k, v) if rows is None else (k[rows], v[rows])
-        out_w = F.scaled_dot_product_attention(qw, torch.cat([kp, kw], 2), torch.cat([vp, vw], 2),
-                                               attn_mask=word_mask)
-        prefix = prefix + self.layer_scale_attn(self.attn.merge_heads(F.scaled_dot_product_attention(q, k, v)))
+        out_w = attend(qw, torch.cat([kp, kw], 2), torch.cat([vp, vw], 2), word_mask)
+        prefix = prefix + self.layer_scale_attn(self.attn.merge_heads(attend(q, k, v)))
         words = words + self.layer_scale_attn(self.attn.merge_heads(out_w))
         return self.feed_forward(prefix), self.feed_forward(words)
 
