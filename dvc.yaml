@@ -7,6 +7,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/reasons.py
     params:
@@ -28,6 +29,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
       - pipeline/reasons.py
@@ -54,6 +56,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
       - pipeline/reasons.py
@@ -78,6 +81,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
     params:
@@ -94,6 +98,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
     params:
@@ -112,6 +117,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/manifest.py
       - models               # models/language.py, and the package it imports with
     params:
@@ -135,6 +141,7 @@ stages:
         - pipeline/embed.py
         - pipeline/index.py
         - pipeline/io.py
+        - pipeline/progress.py
         - pipeline/manifest.py
         - pipeline/parts.py
         - pipeline/reader.py
@@ -164,6 +171,7 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - pipeline/progress.py
       - eval/__init__.py
       - eval/data/__init__.py
       - eval/data/__main__.py
@@ -185,6 +193,7 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - pipeline/progress.py
       - eval/__init__.py
       - eval/data/__init__.py
       - eval/data/__main__.py
@@ -224,6 +233,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     params:
       - evaluate.profile
       - evaluate.seeds
@@ -265,6 +275,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     params:
       - evaluate.profile
       - evaluate.seeds
@@ -303,6 +314,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
       params:
         - evaluate.profile
         - evaluate.seeds
@@ -341,6 +353,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
       params:
         - evaluate.profile
         - evaluate.seeds
@@ -387,6 +400,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
       params:
         - evaluate.profile
         - calibrate
@@ -416,6 +430,7 @@ stages:
       - eval/results.py
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     outs:
       - results/report.md:
           cache: false
@@ -434,7 +449,7 @@ stages:
       - eval/intent
       - eval/results.py
       - eval/stats.py
-      - eval/control/demos.py
+      - eval/control/demos
       - eval/imitate/scenes.py
       - eval/imitate/tasks.py
       - eval/imitate/instructions
@@ -451,6 +466,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -498,6 +514,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -540,6 +557,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -584,6 +602,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -627,6 +646,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -669,6 +689,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py

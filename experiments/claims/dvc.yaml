@@ -153,6 +153,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     params:
       - params.yaml: [evaluate.profile]
       - experiments/claims/params.yaml: [claims_eval.seeds]
@@ -202,6 +203,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     params:
       - params.yaml: [evaluate.profile]
       - experiments/claims/params.yaml: [claims_eval.seeds]
@@ -245,6 +247,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
         - pipeline/reasons.py
@@ -287,6 +290,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
         - pipeline/reasons.py
@@ -331,6 +335,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
         - pipeline/reasons.py
@@ -360,7 +365,7 @@ stages:
       - eval/intent
       - eval/results.py
       - eval/stats.py
-      - eval/control/demos.py
+      - eval/control/demos
       - eval/imitate/scenes.py
       - eval/imitate/tasks.py
       - eval/imitate/instructions
@@ -377,6 +382,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
       - pipeline/reasons.py
@@ -445,6 +451,7 @@ stages:
       - eval/__init__.py
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/progress.py
     params:
       - experiments/claims/params.yaml: [claims_eval.init]
     outs:

@@ -34,6 +34,8 @@ import numpy as np
 
 from pipeline.sample.rollout import TaskSim
 
+from . import unpickle
+
 DEFAULT_TASKS = ("assembly", "bin-picking", "button-press-topdown", "drawer-open", "hammer")  # R3M's five
 DEFAULT_CAMERAS = ("corner", "corner4", "topview")   # left, right and top, as R3M's *_cap2 views
 RESOLUTION = 256           # R3M renders 256x256, then Resize(256) + CenterCrop(224)
@@ -167,17 +169,23 @@ def _write_atomic(target: Path, paths: list[dict]) -> Path:
 
 
 def load_demos(path: str | os.PathLike, n: int | None = None) -> list[dict]:
-    """The first n paths of an R3M-format pickle (ours or user-provided), validated.
+    """The first n paths of an R3M-format pickle (ours or user-provided; read by `unpickle`, which
+    runs no code) or of its `.npz` conversion (`python -m eval.control.demos convert`), validated.
 
     Only the returned paths are checked (R3M uses the first ``num_demos``); errors name the file and
     the path index. The four required entries come back as numpy arrays, other keys as they are.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            paths = pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as e:
-        raise ValueError(f"{path}: not a readable demo pickle ({type(e).__name__}: {e})") from e
+    if path.suffix == ".npz":
+        paths = read_npz(path)
+    else:
+        try:
+            with path.open("rb") as f:
+                paths = unpickle.load(f)               # never pickle.load: a pickle can run code
+        except unpickle.ForbiddenGlobal as e:
+            raise ValueError(f"{path}: {e}") from None
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError, TypeError) as e:
+            raise ValueError(f"{path}: not a readable demo pickle ({type(e).__name__}: {e})") from e
     if not isinstance(paths, (list, tuple)) or not all(isinstance(p, dict) for p in paths):
         raise ValueError(f"{path}: expected a list of path dicts, got {type(paths).__name__}")
     if n is not None and not 1 <= n <= len(paths):
@@ -187,6 +195,53 @@ def load_demos(path: str | os.PathLike, n: int | None = None) -> list[dict]:
         _check_path(p, f"{path}: path {i}")
         _check_same(p, paths[0], f"{path}: path {i}")
     return paths
+
+
+NPZ_SEP = "/"
+
+
+def _flatten(prefix: str, value, out: dict) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if NPZ_SEP in str(k):
+                raise ValueError(f"{prefix}: key {k!r} holds {NPZ_SEP!r}, which the .npz layout uses")
+            _flatten(f"{prefix}{NPZ_SEP}{k}", v, out)
+    else:
+        a = np.asarray(value)
+        if a.dtype == object:
+            raise ValueError(f"{prefix}: {type(value).__name__} does not convert to a NumPy array")
+        out[prefix] = a
+
+
+def write_npz(paths: Sequence[dict], out: str | os.PathLike) -> None:
+    """Demo paths as one .npz (`path0000/observations`, `path0000/env_infos/success`, ...): arrays only,
+    read back without pickle (`np.load(..., allow_pickle=False)`); written atomically."""
+    arrays: dict[str, np.ndarray] = {}
+    for i, p in enumerate(paths):
+        _flatten(f"path{i:04d}", p, arrays)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".npz", delete=False) as f:
+        np.savez(f, **arrays)
+    os.replace(f.name, out)
+
+
+def read_npz(path: Path) -> list[dict]:
+    paths: dict[int, dict] = {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            for key in z.files:
+                head, *rest = key.split(NPZ_SEP)
+                if not head.startswith("path") or not rest:
+                    raise ValueError(f"entry {key!r} is not path<i>/<key>")
+                node = paths.setdefault(int(head[4:]), {})
+                for part in rest[:-1]:
+                    node = node.setdefault(part, {})
+                a = z[key]
+                node[rest[-1]] = a.item() if a.ndim == 0 else a
+    except (OSError, ValueError, EOFError) as e:
+        raise ValueError(f"{path}: not a readable demo .npz ({e})") from None
+    return [paths[i] for i in sorted(paths)]
 
 
 def _check_path(p: dict, where: str) -> None:
