@@ -10,13 +10,12 @@ per clip (ffmpeg's own timing, which leaves out opening the file). Medians over 
 by wall clock and by CPU time, and the ratios stage / ffmpeg. Then the stage's peak RSS on one clip
 and on the same clip looped to 10x its length, each in a fresh process.
 
-ffmpeg is Debian's (`apt-get install ffmpeg`); the script installs it when missing and allowed.
+ffmpeg is the system's (Debian: `apt-get install ffmpeg`); without it the script says so and exits 2.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import shutil
 import statistics
@@ -30,13 +29,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def ensure_ffmpeg() -> str:
-    if shutil.which("ffmpeg") is None:
-        print("ffmpeg missing: apt-get install ffmpeg", file=sys.stderr)
-        subprocess.run(["apt-get", "update", "-qq"], check=True)
-        subprocess.run(["apt-get", "install", "-y", "-qq", "ffmpeg"], check=True,
-                       env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
-    return shutil.which("ffmpeg")
+def find_ffmpeg() -> str | None:
+    """The ffmpeg to compare with; None (and a message) when there is none: this script installs nothing."""
+    path = shutil.which("ffmpeg")
+    if path is None:
+        print("skipped: ffmpeg is not installed, and this benchmark compares against it; install it "
+              "(Debian: apt-get install ffmpeg) and run it again", file=sys.stderr)
+    return path
 
 
 def sample_root(data: Path | None, n: int, work: Path) -> Path:
@@ -140,13 +139,15 @@ def peak_memory(clip: Path, n_frames: int, work: Path, label: str) -> dict:
             "decode_growth_mb": round((r["peak_kb"] - r["before_kb"]) / 1024, 1)}
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=48, help="clips to time (taken from the sample data)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--data", type=Path, default=None, help="a Sth-Sth root (default: data/sample)")
     a = ap.parse_args()
-    ffmpeg = ensure_ffmpeg()
+    ffmpeg = find_ffmpeg()
+    if ffmpeg is None:
+        return 2
     from pipeline.ingest import ingest
     import pyarrow.parquet as pq
     with tempfile.TemporaryDirectory() as tmp:
@@ -190,7 +191,8 @@ def main() -> None:
         "ffmpeg": subprocess.run([ffmpeg, "-version"], capture_output=True, text=True).stdout.split("\n")[0],
         "peak_memory": mem,
     }, indent=1))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -241,3 +241,23 @@ def test_load_errors_say_which_file_to_put_where(tmp_path):
     (tmp_path / "x" / "model.safetensors").unlink()
     with pytest.raises(FileNotFoundError, match="model.safetensors is missing"):
         models.load(tmp_path / "x")
+
+
+def test_the_packaged_language_model_is_checked_against_its_recorded_digests(tmp_path):
+    import shutil
+    from models.language import BUNDLED_SHA256, IntegrityError, bundled_dir, verified
+    folder = bundled_dir()                                    # the installed package passes
+    copy = tmp_path / "model"
+    shutil.copytree(folder, copy)
+    expected = tuple(sorted(BUNDLED_SHA256.items()))
+    assert verified(copy, expected) == copy
+    data = bytearray((copy / "vocab.txt").read_bytes())
+    data[10] ^= 1
+    (copy / "vocab.txt").write_bytes(bytes(data))
+    verified.cache_clear()
+    with pytest.raises(IntegrityError, match=r"vocab.txt: sha256 \w+ is not the recorded"):
+        verified(copy, expected)
+    (copy / "model.safetensors").unlink()
+    verified.cache_clear()
+    with pytest.raises(IntegrityError, match="missing"):
+        verified(copy, expected)
