@@ -31,13 +31,19 @@ def connect(manifests: Path) -> duckdb.DuckDBPyConnection:
     return con
 
 
+def _first_line(e: Exception) -> str:
+    return str(e).strip().splitlines()[0]
+
+
 def query(manifests: Path, sql: str) -> tuple[list[str], list[tuple]]:
     con = connect(manifests)
     try:
         cur = con.execute(sql)
     except duckdb.CatalogException as e:
         views = sorted(r[0] for r in con.execute("SELECT view_name FROM duckdb_views() WHERE NOT internal").fetchall())
-        raise ValueError(f"{e}\navailable views: {', '.join(views) or 'none (run the stages first)'}") from None
+        raise ValueError(f"{_first_line(e)}; available views: {', '.join(views) or 'none (run the stages first)'}") from None
+    except duckdb.Error as e:                        # syntax, types, ...: DuckDB's first line says what and where
+        raise ValueError(f"query {sql!r}: {_first_line(e)}") from None
     cols = [d[0] for d in cur.description] if cur.description else []
     return cols, cur.fetchall()
 

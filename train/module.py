@@ -40,7 +40,10 @@ class PretrainModule(L.LightningModule):
         ("high" lets fp32 matrix products use TF32 on Ampere and later GPUs; "highest" on CPU changes nothing)."""
         super().__init__()
         self.save_hyperparameters()
-        self.cfg = models.config.overridden(model, models.config.Overrides(**config))
+        try:
+            self.cfg = models.config.overridden(model, models.config.Overrides(**config))
+        except ValueError as e:                 # an unknown preset or an invalid field value: the CLI's one line
+            raise RunError(f"--model.model {model}: {e}") from None
         self.net = models.build(self.cfg)
         if compile:
             models.compile_blocks(self.net)
