@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from . import stats
+from pipeline.io import atomic_output, write_bytes
+
 from .results import write_json
 
 TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
@@ -135,10 +136,8 @@ def _figure_setup():
 
 
 def _save(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
-    os.replace(tmp, path)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
 
 
 def _whiskers(ms: list[dict]) -> tuple[list[float], list[list[float]]]:
@@ -232,10 +231,7 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
         raise FileNotFoundError(f"no results under {results} for any of {', '.join(TASKS)}")
     write_json(out / "report.json", report)
     text = markdown(report, sig, notes, cals, figures)
-    (out / "report.md").parent.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".report.md.tmp-{os.getpid()}"
-    tmp.write_text(text)
-    os.replace(tmp, out / "report.md")
+    write_bytes(out / "report.md", text.encode())
     return report
 
 

@@ -22,7 +22,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from safetensors.torch import load_file, save_file
 
-from pipeline.io import sha256_file
+from pipeline.io import atomic_output, sha256_file, write_bytes
 
 from .config import ModelConfig
 
@@ -67,14 +67,11 @@ def save(model: nn.Module, folder: str | os.PathLike) -> Path:
     skip_lm = model.cfg.language in PRETRAINED_LM
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
              if not (skip_lm and k.startswith("lm."))}
-    tmp = folder / "model.safetensors.tmp"
-    save_file(state, str(tmp), metadata={"format": FORMAT})
-    os.replace(tmp, folder / "model.safetensors")
+    with atomic_output(folder / "model.safetensors") as tmp:
+        save_file(state, str(tmp), metadata={"format": FORMAT})
     meta = {"format": FORMAT, "config": model.cfg.to_dict(), "weights_sha256": sha256_file(folder / "model.safetensors"),
             "language_weights_included": not skip_lm}
-    tmp = folder / "config.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, folder / "config.json")
+    write_bytes(folder / "config.json", (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
     return folder
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import secrets
+import socket
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -19,7 +21,8 @@ TMP_MARK = ".tmp-"
 
 
 def tmp_path_for(path: Path) -> Path:
-    return path.with_name(f"{path.name}{TMP_MARK}{os.getpid()}")
+    """A temporary name beside `path`, unique across processes and machines sharing the folder."""
+    return path.with_name(f"{path.name}{TMP_MARK}{socket.gethostname()}-{os.getpid()}-{secrets.token_hex(4)}")
 
 
 @contextlib.contextmanager

@@ -7,7 +7,8 @@ import pytest
 
 from pipeline.parts import Part
 from pipeline.sql import query, render
-from pipeline.tokenize import bundled_tokenizer_dir, load_tokenizer, tokenize
+from models.language import bundled_dir as bundled_tokenizer_dir
+from pipeline.tokenize import load_tokenizer, tokenize
 
 
 def test_captions_match_the_reference_tokenisation(built):

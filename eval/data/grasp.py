@@ -404,7 +404,7 @@ def _remove_stale(out: Path, ids: list[str]) -> None:
     for sub, suffix in SUBDIRS.items():
         expected = {f"{i}{suffix}" for i in ids}
         for path in (out / sub).iterdir():
-            if path.name not in expected and re.fullmatch(rf"\d+\.(png|txt)({re.escape(TMP_MARK)}\d+)?", path.name):
+            if path.name not in expected and re.fullmatch(rf"\d+\.(png|txt)({re.escape(TMP_MARK)}.+)?", path.name):
                 path.unlink()
 
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.io import atomic_output
 from pipeline.sample.rollout import TaskSim
 
 from . import unpickle
@@ -156,15 +156,8 @@ def write_demos(root: str | os.PathLike, task: str, n: int, cameras: Sequence[st
 
 
 def _write_atomic(target: Path, paths: list[dict]) -> Path:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            pickle.dump(paths, f, protocol=PICKLE_PROTOCOL)
-        os.replace(tmp, target)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_output(target) as tmp, open(tmp, "wb") as f:
+        pickle.dump(paths, f, protocol=PICKLE_PROTOCOL)
     return target
 
 
@@ -219,11 +212,8 @@ def write_npz(paths: Sequence[dict], out: str | os.PathLike) -> None:
     arrays: dict[str, np.ndarray] = {}
     for i, p in enumerate(paths):
         _flatten(f"path{i:04d}", p, arrays)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".npz", delete=False) as f:
+    with atomic_output(out) as tmp, open(tmp, "wb") as f:
         np.savez(f, **arrays)
-    os.replace(f.name, out)
 
 
 def read_npz(path: Path) -> list[dict]:
