@@ -77,6 +77,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from models import draws
+from models.api import AuthorsCall
 from models.blocks import Block, RMSNorm, attention_mask, reference_init
 from models.config import ModelConfig
 from models.features import Encoded, frames_of
@@ -104,7 +105,7 @@ class M3AEMasks:
         return self.text_real & ~self.text_mask
 
 
-class M3AE(nn.Module):
+class M3AE(AuthorsCall, nn.Module):
     has_language = True
 
     def __init__(self, cfg: ModelConfig, text_mask_ratio: float | None = None, image_weight: float | None = None,

@@ -8,13 +8,14 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
+from .api import AuthorsCall
 from .blocks import Block, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
 from .patches import PatchEmbed, gather_tokens, masked_mse, normalized_targets, random_masking, sincos_2d
 
 
-class MVP(nn.Module):
+class MVP(AuthorsCall, nn.Module):
     has_language = False
 
     def __init__(self, cfg: ModelConfig):

@@ -22,6 +22,7 @@ import torch
 import torch.nn as nn
 
 from . import draws
+from .api import AuthorsCall
 from .blocks import Block, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
@@ -94,7 +95,7 @@ def alignment_loss(reward, z0, zi, zj, zk, zg, lang, perms, eps: float = 1e-8
     return torch.stack(losses).mean(), torch.stack(accs).mean().detach()
 
 
-class R3M(nn.Module):
+class R3M(AuthorsCall, nn.Module):
     """R3M on a ViT-S or ResNet-50 encoder, built from a `ModelConfig` (`arch` "r3m-vit" | "r3m-rn50";
     the ResNet ignores width/depth/heads/patch)."""
 

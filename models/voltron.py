@@ -21,6 +21,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from .api import AuthorsCall
 from .blocks import Block, RMSNorm, attention_mask, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
@@ -28,7 +29,7 @@ from .language import FrozenLanguageModel, load_tokenizer, null_language
 from .patches import PatchEmbed, gather_tokens, masked_mse, normalized_targets, random_masking, sincos_2d
 
 
-class Voltron(nn.Module):
+class Voltron(AuthorsCall, nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         if cfg.frames not in (1, 2):
