@@ -214,7 +214,7 @@ def merge(manifests: Path, shards: Path, jobs, sides: list[pa.Table], written: i
     for p in shards.iterdir():           # shards left over from a run with more clips or other params
         m = SHARD_RE.match(p.name)
         if m and int(m.group(1)) >= len(jobs):
-            p.unlink()
+            p.unlink(missing_ok=True)     # two parts that finish together may both merge (same bytes)
     frames = pa.concat_tables([s.replace_schema_metadata(None) for s in sides]) if sides else FRAMES.empty_table()
     rejects = [r for s in sides for r in json.loads(s.schema.metadata[b"rejects"])]
     write_parquet(decode_rejects_path(manifests), pa.Table.from_pylist(rejects, schema=REJECTS))

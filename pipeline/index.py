@@ -132,7 +132,7 @@ def build_index(manifests: Path, epochs: int, seed: int, mode: str = "paper", va
         write_parquet(out / epoch_name(-1), examples(rng, val, -1, mode), record(mode, seed))
         for p in out.iterdir():                      # epochs left over from a run with more epochs
             if (m := EPOCH_RE.match(p.name)) and int(m.group(1)) >= epochs:
-                p.unlink()
+                p.unlink(missing_ok=True)
     print(f"index: {len(mine)} epoch file(s) ({mode} rule, seed {seed}) for {len(train.ids)} training clips "
           f"-> {len(train.ids) * 10} examples per epoch (5 single, 4 pair, 1 quintet per clip)")
     return [out / epoch_name(e) for e in mine]

@@ -68,7 +68,8 @@ def ingest(root: Path, manifests: Path, splits: tuple[str, ...] = ("train", "val
     rows = list(progress(parallel_map(fn, mine, workers, chunksize=8), len(mine), desc, "clip"))
     clips, rejects = _tables(rows)
     if not part.whole:
-        key = run_key(root.resolve(), splits, min_frames, *(sha256_file(p) for p in lay.split_files.values()),
+        # not the root's path: nodes may mount the dataset elsewhere; its split files identify it
+        key = run_key(lay.video_dir.name, splits, min_frames, *(sha256_file(p) for p in lay.split_files.values()),
                       sha256_file(lay.templates_file) if lay.templates_file else None)
         merged = gather(parts_dir(manifests, "ingest") / key, part, {"clips": clips, "rejects": rejects})
         if merged is None:

@@ -116,6 +116,22 @@ def test_identical_bytes_across_workers_and_parts(bad_dataset, tmp_path):
     assert parts == ref
 
 
+def test_parts_on_nodes_that_mount_the_data_elsewhere_still_merge(bad_dataset, tmp_path):
+    root, _ = bad_dataset
+    elsewhere = tmp_path / "mnt" / "sthsth"
+    elsewhere.parent.mkdir()
+    elsewhere.symlink_to(root, target_is_directory=True)      # the same files under another path
+    ingest(root, tmp_path / "one")
+    assert not ingest(root, tmp_path / "parts", part=Part(0, 2)).complete
+    assert ingest(elsewhere, tmp_path / "parts", part=Part(1, 2)).complete
+    one, merged = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "parts")
+    assert merged["clips.parquet"] == one["clips.parquet"]
+    # reject messages name the file as the node that probed it saw it
+    got = pq.read_table(tmp_path / "parts" / "rejects.parquet").to_pylist()
+    want = pq.read_table(tmp_path / "one" / "rejects.parquet").to_pylist()
+    assert [{**r, "message": r["message"].replace(str(elsewhere), str(root))} for r in got] == want
+
+
 def test_test_split_has_no_captions_but_can_be_listed(tmp_path):
     make_dataset(tmp_path / "d", n_train=2, n_val=1, n_test=2)
     r = ingest(tmp_path / "d", tmp_path / "m", splits=("test",))
