@@ -82,8 +82,27 @@ def preset(name: str, size: str | None = None, **overrides) -> ModelConfig:
 # Every ModelConfig field as an optional override of a preset (None keeps the preset's value): the
 # training module takes these, so LightningCLI offers each as `--model.<field>` (train/module.py).
 _TYPES = typing.get_type_hints(ModelConfig)
+FIELD_HELP = {
+    "arch": "network family: voltron | mvp | r3m-vit | r3m-rn50 | m3ae (set by the preset)",
+    "size": "tiny | small (ViT-S) | base (ViT-B): sets the depths, widths and heads below",
+    "depth": "encoder blocks", "width": "encoder width", "heads": "encoder attention heads",
+    "decoder_depth": "decoder blocks", "decoder_width": "decoder width", "decoder_heads": "decoder attention heads",
+    "resolution": "input image side in pixels (the data module resizes to it)", "patch": "patch side in pixels",
+    "mlp_ratio": "MLP hidden width / block width", "mask_ratio": "fraction of image patches masked in pretraining",
+    "text_mask_ratio": "R-M3AE: fraction of caption tokens masked",
+    "frames": "Voltron k: frames per example, 1 (V-Cond) or 2 (V-Dual, V-Gen)",
+    "alpha": "V-Gen: probability that an example generates its caption instead of conditioning on it",
+    "use_language": "condition on language (false: the no-language ablation)",
+    "recon_weight": "weight of the reconstruction loss", "lm_weight": "V-Gen: weight of the language loss",
+    "max_lang_len": "caption tokens, padded or truncated",
+    "language": "frozen language model: minilm (packaged) | distilbert (local HF cache) | a folder | random",
+    "language_config": "with language=random: the randomly initialised BERT/DistilBERT's config",
+    "reference_compat": "the authors' attention masks and loss counts (to match their code and checkpoints)",
+}
 Overrides = make_dataclass("Overrides", [(f.name, typing.Optional[_TYPES[f.name]], field(default=None))
                                          for f in fields(ModelConfig)])
+Overrides.__doc__ = ("Overrides of a preset's ModelConfig fields (None keeps the preset's value).\n\nArgs:\n"
+                     + "".join(f"    {name}: {FIELD_HELP[name]}\n" for name in _TYPES))
 
 
 def overridden(name: str, overrides: Overrides) -> ModelConfig:

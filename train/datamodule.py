@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
 import lightning as L
 from torch.utils.data import DataLoader
@@ -24,15 +25,23 @@ from .needs import DataNeeds, RunError
 class PretrainData(L.LightningDataModule):
     def __init__(self, manifests: str = "manifests", shards: str = "shards", batch_size: int = 8,
                  num_workers: int | None = 0, features: bool = True, validate: bool = True, seed: int = 0,
-                 frame_rule: str | None = None, preprocess: str | None = None, pin_memory: bool | None = None):
+                 frame_rule: Literal["paper", "reference"] | None = None, preprocess: Literal["v2", "v1"] | None = None,
+                 pin_memory: bool | None = None):
         """What the model determines (example kind, alpha, resolution, captions, pixel scaling) comes
-        from `connect()`, which the training module calls in its `setup`. `features`: read
-        the frozen LM's cached features (`pipeline embed`) where the model uses them, instead of
-        running the LM every step. `frame_rule` (paper | reference) and `preprocess` (v2 | v1): what
-        the recipe requires of the index and the shards (checked against what those stages recorded;
-        None accepts either). `num_workers` None: the CPUs this process may use, shared among the
-        node's devices, one left for the training process (at most 16). `pin_memory` None: on when
-        training on a GPU."""
+        from `connect()`, which the training module calls in its `setup`.
+
+        Args:
+            manifests: the manifests folder (index/, frames.parquet, captions.parquet, language/)
+            shards: the frame shards folder
+            batch_size: examples per batch and device
+            num_workers: DataLoader worker processes; null: the CPUs per device, less one (at most 16)
+            features: read the frozen LM's cached features (`pipeline embed`) instead of running it
+            validate: run the validation epoch (index/validation.parquet)
+            seed: seed of the per-example patch-masking draws, with (epoch, position)
+            frame_rule: the frame rule the index must have been drawn with (paper | reference; null: either)
+            preprocess: the frame preprocessing the shards must hold (v2 | v1; null: either)
+            pin_memory: page-locked batches for faster host-to-GPU copies; null: on when training on a GPU
+        """
         super().__init__()
         self.save_hyperparameters()
         self.needs: DataNeeds | None = None

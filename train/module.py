@@ -24,20 +24,34 @@ from .optim import make_optimizer, param_groups, scaled_lr, warmup_cosine
 class PretrainModule(L.LightningModule):
     def __init__(self, model: str = "v-cond", base_lr: float = 1.5e-4, min_lr: float = 0.0, lr: float | None = None,
                  warmup_epochs: float = 20, weight_decay: float = 0.05, betas: tuple[float, float] = (0.9, 0.95),
-                 optimizer: str = "adamw", schedule: str = "cosine", decay_tokens: bool = False,
+                 optimizer: Literal["adamw", "adam"] = "adamw", schedule: Literal["cosine", "constant"] = "cosine",
+                 decay_tokens: bool = False,
                  effective_batch: int | None = None, export_dir: str | None = None, metrics_file: str | None = None,
                  seed: int = 0, compile: bool = False, export_init: bool = False,
                  matmul_precision: Literal["highest", "high", "medium"] = "highest", **config):
-        """`model` names a preset (`models.PRESETS`); every `ModelConfig` field can override it
-        (`config`, e.g. mask_ratio=0.5; LightningCLI: `--model.mask_ratio 0.5`) and the exported
-        config.json records the result. `lr` overrides the scaled base_lr (R3M: 1e-4, optimizer adam,
-        schedule cosine (ViT) or constant (RN50)). `effective_batch` defaults to batch x devices x
-        accumulation. The schedule's length is the trainer's max_epochs. `compile` compiles the
-        transformer blocks (`models.compile_blocks`; needs a C++ compiler on CPU): 10-25 % off a ViT-S
-        Voltron step (benchmarks/model_step_time.py). `export_init` also exports the weights before the
-        first step to `init/` beside the export: the model's own random initialisation, the baseline
-        a trained model must beat (results/claims). `matmul_precision`: torch.set_float32_matmul_precision
-        ("high" lets fp32 matrix products use TF32 on Ampere and later GPUs; "highest" on CPU changes nothing)."""
+        """Every `ModelConfig` field can override the preset (`config`; LightningCLI `--model.mask_ratio 0.5`);
+        the exported config.json records the result. The schedule's length is trainer.max_epochs.
+
+        Args:
+            model: the preset (v-cond, v-dual, v-gen, v-cond-nolang, v-cond-base, r-mvp, r-r3m-vit, r-r3m-rn50, r-m3ae)
+            base_lr: learning rate per 256 examples; the peak is base_lr x effective batch / 256
+            min_lr: the cosine schedule's floor
+            lr: the peak learning rate itself, overriding base_lr (R3M: 1e-4)
+            warmup_epochs: linear warm-up length in (fractional) epochs
+            weight_decay: AdamW weight decay on >= 2-D weights (Adam for R3M: 0)
+            betas: Adam(W) betas
+            optimizer: adamw (decay grouping as the reference) or adam
+            schedule: cosine (warm-up then cosine decay) or constant
+            decay_tokens: also decay learned tokens and frame embeddings (the reference's released runs)
+            effective_batch: the batch the lr scales with (default: batch x devices x accumulation)
+            export_dir: where the final weights go in the models.load format (the CLI: <root>/export)
+            metrics_file: the final losses as JSON (the CLI: <root>/metrics.json, a DVC metric)
+            seed: seed of the model-side randomness (R3M negatives, M3AE text masks), with the step
+            compile: torch.compile every transformer block (needs a C++ compiler on CPU; 10-25 % off a ViT-S step)
+            export_init: also export the weights before the first step to init/ beside the export (the
+                model's own random initialisation, a baseline; results/claims)
+            matmul_precision: torch.set_float32_matmul_precision; high lets fp32 products use TF32 on GPUs
+        """
         super().__init__()
         self.save_hyperparameters()
         try:
