@@ -79,30 +79,35 @@ def resolve_model(task: str, spec: str, data: Path, seed: int, resolution: int |
 
 
 def add_task_options(p: argparse.ArgumentParser, task: str) -> None:
-    p.add_argument("--profile", choices=("paper", "sample"), default="paper")
+    p.add_argument("--profile", choices=("paper", "sample"), default="paper",
+                   help="paper: the reference protocol; sample: the CPU setting for the proxies (default %(default)s)")
     p.add_argument("--cache", type=Path, default=None, help="feature cache (default $VOLTRON_EVAL_CACHE "
                                                             "or ~/.cache/voltron-repro/eval)")
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own)")
     p.add_argument("--workers", type=int, default=1, help="processes training head seeds (same bytes for any count)")
     p.add_argument("--seeds", type=int, help="head seeds (default 5)")
-    p.add_argument("--epochs", type=int)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--lr", type=float)
+    p.add_argument("--epochs", type=int, help="training epochs of each head (default: the profile's)")
+    p.add_argument("--batch-size", type=int, help="head training batch size (default: the profile's)")
+    p.add_argument("--lr", type=float, help="AdamW learning rate of the head (default: the profile's)")
     p.add_argument("--seed", type=int, help="the first head seed (default 7, the reference's)")
-    p.add_argument("--extractor", choices=("map", "mean", "cls", "grid"))
+    p.add_argument("--extractor", choices=("map", "mean", "cls", "grid"),
+                   help="how the frozen tokens are pooled (default map; grasp needs map or grid)")
     p.add_argument("--width", type=int, help="project tokens to this width before pooling (default: the backbone's)")
     p.add_argument("--map-heads", type=int, help="MAP heads (default: 2 x the backbone's)")
     p.add_argument("--standardize", action=argparse.BooleanOptionalAction, default=None,
                    help="z-score token dimensions by training statistics")
-    p.add_argument("--precision", choices=("fp32", "bf16"))
-    p.add_argument("--schedule", choices=("constant", "cosine"))
+    p.add_argument("--precision", choices=("fp32", "bf16"),
+                   help="fp32, or bf16 CPU autocast of backbone and head (default: the profile's)")
+    p.add_argument("--schedule", choices=("constant", "cosine"),
+                   help="learning-rate schedule: constant (the reference) or cosine decay to 0 (default constant)")
     p.add_argument("--resolution", type=int, help="side the backbone is fed (default: the model's own)")
     p.add_argument("--interface", choices=("tokens", "released"), default="tokens",
                    help="R-R3M: patch tokens (default) or the released one mean-pooled vector per image")
     if task == "grasp":
-        p.add_argument("--folds", type=int)
-        p.add_argument("--n-val", type=int)
-        p.add_argument("--select-epoch", choices=("p99", "p95", "p90", "top1", "loss"))
+        p.add_argument("--folds", type=int, help="cross-validation folds (default: the profile's; paper 5)")
+        p.add_argument("--n-val", type=int, help="validation images per fold (default 170 if the split allows)")
+        p.add_argument("--select-epoch", choices=("p99", "p95", "p90", "top1", "loss"),
+                       help="validation metric that picks each fold's epoch (loss: lowest; default p99)")
         p.add_argument("--route", action=argparse.BooleanOptionalAction, default=None,
                        help="start the 25-latent MAP routed to its grid cells")
         p.add_argument("--reference-compat", action="store_true", default=None,
@@ -145,8 +150,10 @@ def main(argv: list[str] | None = None) -> int:
         sub.add_parser(task, help=f"see python -m eval {task} --help")
     for task in ("grasp", "refer"):
         p = sub.add_parser(task)
-        p.add_argument("--model", required=True)
-        p.add_argument("--data", type=Path, required=True)
+        p.add_argument("--model", required=True,
+                       help="model name, checkpoint folder, .pt, package.module:factory, random, oracle or a baseline")
+        p.add_argument("--data", type=Path, required=True,
+                       help="ARC-layout (grasp) or OCID-Ref-layout (refer) dataset folder")
         p.add_argument("--out", type=Path, default=None, help="default results/eval/<task>/<model name>")
         add_task_options(p, task)
     a = ap.parse_args(argv)

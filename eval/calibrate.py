@@ -99,8 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     from .__main__ import ModelError, add_task_options, run_task, task_config
     ap = argparse.ArgumentParser(prog="python -m eval calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("task", choices=("grasp", "refer"))
-    ap.add_argument("--data", type=Path, required=True)
+    ap.add_argument("task", choices=("grasp", "refer"), help="the task to calibrate")
+    ap.add_argument("--data", type=Path, required=True,
+                    help="the task's dataset folder (ARC layout for grasp, OCID-Ref layout for refer)")
     ap.add_argument("--out", type=Path, default=None, help="default results/calibration/<task>")
     ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 2.0, 4.0],
                     help="noise levels, in standard deviations of each oracle dimension")

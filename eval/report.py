@@ -238,9 +238,12 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eval report", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--results", type=Path, default=Path("results/eval"))
-    ap.add_argument("--calibration", type=Path, default=Path("results/calibration"))
-    ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument("--results", type=Path, default=Path("results/eval"),
+                    help="evaluation results, <results>/<task>/<row>/ (default %(default)s)")
+    ap.add_argument("--calibration", type=Path, default=Path("results/calibration"),
+                    help="calibration runs, <calibration>/<task>/details.json (default %(default)s)")
+    ap.add_argument("--out", type=Path, default=Path("results"),
+                    help="where to write report.json, report.md and report/ figures (default %(default)s)")
     a = ap.parse_args(argv)
     try:
         report = build(a.results, a.calibration, a.out)

@@ -26,9 +26,9 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="stage", required=True)
 
     p = sub.add_parser("sample", help="write the embedded sample dataset (MuJoCo-rendered, Sth-Sth layout)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--clips", type=int, default=240)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="dataset folder to write (Sth-Sth-v2 layout)")
+    p.add_argument("--clips", type=int, default=240, help="clips to render, all splits together (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the clip ids, splits and renders (default %(default)s)")
     p.add_argument("--tasks", default=None, metavar="SET|a,b,...",
                    help="task set (sample, claims) or comma list of Meta-World tasks; default: sample")
     p.add_argument("--cameras", default=None, metavar="SET|x,y,...",
@@ -37,20 +37,23 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ingest", help="labels + probe every video -> clips.parquet, rejects.parquet")
     p.add_argument("--root", type=Path, required=True, help="dataset root (20BN or reference layout)")
-    p.add_argument("--manifests", type=Path, required=True)
+    p.add_argument("--manifests", type=Path, required=True,
+                   help="manifests folder to write clips.parquet and rejects.parquet to")
     p.add_argument("--splits", default="train,validation", help="comma-separated splits to ingest")
-    p.add_argument("--min-frames", type=int, default=5)
+    p.add_argument("--min-frames", type=int, default=5,
+                   help="reject videos with fewer decodable frames (default %(default)s)")
     p.add_argument("--strict", action="store_true", help="exit with code 3 if any clip is rejected")
     _common(p)
 
     p = sub.add_parser("decode", help="accepted clips -> JPEG frame shards + frames.parquet")
-    p.add_argument("--root", type=Path, required=True)
-    p.add_argument("--manifests", type=Path, required=True)
-    p.add_argument("--shards", type=Path, required=True)
+    p.add_argument("--root", type=Path, required=True, help="dataset root the clips were ingested from")
+    p.add_argument("--manifests", type=Path, required=True,
+                   help="manifests folder (reads clips.parquet, writes frames.parquet)")
+    p.add_argument("--shards", type=Path, required=True, help="folder to write the frames-XXXXXX.tar shards to")
     p.add_argument("--resolution", type=int, default=240,
                    help="v2: side of the centre square; v1: the crop size (224 for the released checkpoints)")
     p.add_argument("--quality", type=int, default=85, help="JPEG quality")
-    p.add_argument("--clips-per-shard", type=int, default=512)
+    p.add_argument("--clips-per-shard", type=int, default=512, help="clips per tar shard (default %(default)s)")
     p.add_argument("--threads", type=int, default=1, help="decoder threads per worker")
     p.add_argument("--preprocess", default="v2", metavar="v2|v1",
                    help="v2: scale + centre square; v1: the released checkpoints' rule (resize to "
@@ -59,29 +62,36 @@ def parser() -> argparse.ArgumentParser:
     _common(p)
 
     p = sub.add_parser("index", help="data-locked epoch index files")
-    p.add_argument("--manifests", type=Path, required=True)
-    p.add_argument("--epochs", type=int, required=True)
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--mode", default="paper", choices=["paper", "reference"])
-    p.add_argument("--val-clips", type=int, default=1000)
+    p.add_argument("--manifests", type=Path, required=True,
+                   help="manifests folder of a decoded dataset (writes index/)")
+    p.add_argument("--epochs", type=int, required=True, help="number of epoch files to write")
+    p.add_argument("--seed", type=int, required=True, help="seed of every epoch's frame draws and shuffles")
+    p.add_argument("--mode", default="paper", choices=["paper", "reference"],
+                   help="frame-sampling rule: the paper's or the authors' code's (default %(default)s)")
+    p.add_argument("--val-clips", type=int, default=1000,
+                   help="validation clips in validation.parquet (default %(default)s)")
     _common(p)
 
     p = sub.add_parser("tokenize", help="captions -> WordPiece ids + attention mask")
-    p.add_argument("--manifests", type=Path, required=True)
+    p.add_argument("--manifests", type=Path, required=True,
+                   help="manifests folder (reads clips.parquet, writes captions.parquet)")
     p.add_argument("--tokenizer", default="bundled", help="'bundled', a local folder, or a cached HF name")
-    p.add_argument("--max-length", type=int, default=20)
+    p.add_argument("--max-length", type=int, default=20,
+                   help="tokens per caption, [CLS] and [SEP] included: pad or truncate to it (default %(default)s)")
     p.add_argument("--part", default=None, metavar="I/N", help="run only piece I (0-based) of N")
 
     p = sub.add_parser("embed", help="frozen language-model features of every caption (for pretraining)")
-    p.add_argument("--manifests", type=Path, required=True)
+    p.add_argument("--manifests", type=Path, required=True,
+                   help="manifests folder (reads captions.parquet, writes language/)")
     p.add_argument("--language", default="minilm", help="'minilm', 'distilbert' (local cache), or a folder")
-    p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--batch-size", type=int, default=64, help="captions per forward pass (default %(default)s)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default %(default)s)")
 
     p = sub.add_parser("sql", help="DuckDB SQL over the manifests")
-    p.add_argument("--manifests", type=Path, required=True)
-    p.add_argument("--format", default="table", choices=["table", "csv", "json"])
-    p.add_argument("query")
+    p.add_argument("--manifests", type=Path, required=True, help="manifests folder whose tables to query")
+    p.add_argument("--format", default="table", choices=["table", "csv", "json"],
+                   help="output format (default %(default)s)")
+    p.add_argument("query", help="SQL over the views clips, rejects, frames, epochs, validation, captions")
     return ap
 
 

@@ -15,10 +15,14 @@ from .report import MODELS, build
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eval.claims", description=__doc__)
-    ap.add_argument("--runs", type=Path, default=Results.runs)
-    ap.add_argument("--results", type=Path, default=Results.results)
-    ap.add_argument("--baselines", type=Path, default=Results.baselines)
-    ap.add_argument("--out", type=Path, default=Path("results/claims"))
+    ap.add_argument("--runs", type=Path, default=Results.runs,
+                    help="the claims models' training runs (<runs>/<model>/csv/metrics.csv; default %(default)s)")
+    ap.add_argument("--results", type=Path, default=Results.results,
+                    help="the claims models' evaluation results (default %(default)s)")
+    ap.add_argument("--baselines", type=Path, default=Results.baselines,
+                    help="the root pipeline's evaluation results, for the baselines (default %(default)s)")
+    ap.add_argument("--out", type=Path, default=Path("results/claims"),
+                    help="where to write claims.json, report.md and figures/ (default %(default)s)")
     ap.add_argument("--header", default="", help="text under the title (the command and commit that made it)")
     ap.add_argument("--init", nargs="*", default=list(MODELS), metavar="MODEL",
                     help="the models whose own random initialisation was evaluated (default: all seven)")

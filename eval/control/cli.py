@@ -32,6 +32,20 @@ from ..results import write_results
 LISTS = {"tasks": str, "cameras": str, "demos_per_task": int, "seeds": int}
 SCALARS = {"steps": int, "eval_every": int, "episodes": int, "horizon": int, "resolution": int,
            "batch_size": int, "lr": float, "max_width": int, "demo_seed": int, "extractor": str}
+HELP = {"tasks": "tasks to run (paper: R3M's five Meta-World tasks)",
+        "cameras": "cameras to run (paper: corner corner4)",
+        "demos_per_task": "demo counts, one run each (paper: 5 10 25)",
+        "seeds": "run seeds: policy initialisation, minibatches, held-out episodes (paper: 0 1 2)",
+        "steps": "BC training steps per run (paper: 20000)",
+        "eval_every": "training steps between held-out evaluations (paper: 5000; R3M's code: 1000)",
+        "episodes": "held-out episodes per evaluation (paper: 50)",
+        "horizon": "most env steps per episode (paper: 500)",
+        "resolution": "rendered frame side in px, demos included (paper: 256)",
+        "batch_size": "BC minibatch size (paper: 32)",
+        "lr": "Adam learning rate (paper: 1e-3)",
+        "max_width": "cap on the MAP's width (paper: the backbone's; sample: 384)",
+        "demo_seed": "seed of the demos' resets (default 0)",
+        "extractor": "how the frozen tokens are pooled: map, mean or cls (default map)"}
 
 
 def headline(result: dict) -> dict:
@@ -49,19 +63,21 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m eval control", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", required=True, help="model name or checkpoint folder, oracle or random")
-    ap.add_argument("--profile", choices=("paper", "sample"), default="paper")
-    ap.add_argument("--env", choices=("metaworld", "kitchen"), default=None)
+    ap.add_argument("--profile", choices=("paper", "sample"), default="paper",
+                    help="paper: the paper's setting; sample: a few minutes on a CPU (default %(default)s)")
+    ap.add_argument("--env", choices=("metaworld", "kitchen"), default=None,
+                    help="Meta-World v3 (default) or FrankaKitchen-v1 (user-supplied demos)")
     ap.add_argument("--demos", type=Path, default=None, help="demo folder (default: one in the cache)")
     ap.add_argument("--cache", type=Path, default=None, help="feature cache (default $VOLTRON_EVAL_CACHE "
                                                             "or ~/.cache/voltron-repro/eval)")
     ap.add_argument("--out", type=Path, default=None, help="default results/eval/control/<model name>")
-    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own)")
     ap.add_argument("--language", action="store_true", default=None,
                     help="give backbones that take language the task's instruction (an ablation)")
     for name, kind in LISTS.items():
-        ap.add_argument(f"--{name.replace('_', '-')}", nargs="+", type=kind)
+        ap.add_argument(f"--{name.replace('_', '-')}", nargs="+", type=kind, help=HELP[name])
     for name, kind in SCALARS.items():
-        ap.add_argument(f"--{name.replace('_', '-')}", type=kind)
+        ap.add_argument(f"--{name.replace('_', '-')}", type=kind, help=HELP[name])
     a = ap.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)

@@ -15,10 +15,14 @@ from .demos import DEFAULT_CAMERAS, DEFAULT_TASKS, generate_demos, verify_expert
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.control.verify", description=__doc__)
-    parser.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS))
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--min-rate", type=float, default=0.9)
+    parser.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS),
+                        help="Meta-World tasks whose experts to check (default: R3M's five)")
+    parser.add_argument("--episodes", type=int, default=10,
+                        help="seeded random resets per task (default %(default)s)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the resets and the test demo (default %(default)s)")
+    parser.add_argument("--min-rate", type=float, default=0.9,
+                        help="expert success rate each task needs, a fraction (default %(default)s)")
     args = parser.parse_args(argv)
 
     from importlib.metadata import version

@@ -15,13 +15,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eval.data", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="kind", required=True)
     g = sub.add_parser("grasp", help="cluttered bins in the ARC suction-based-grasping layout")
-    g.add_argument("--n-train", type=int, default=48)
-    g.add_argument("--n-test", type=int, default=16)
+    g.add_argument("--n-train", type=int, default=48, help="training images (default %(default)s)")
+    g.add_argument("--n-test", type=int, default=16, help="test images (default %(default)s)")
     r = sub.add_parser("refer", help="tabletop sequences in the OCID-Ref layout")
-    r.add_argument("--sequences", type=int, default=12)
+    r.add_argument("--sequences", type=int, default=12,
+                   help="tabletop sequences, split whole into train/val/test; at least 3 (default %(default)s)")
     for p in (g, r):
-        p.add_argument("--out", type=Path, required=True)
-        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
+        p.add_argument("--seed", type=int, default=0, help="seed of every scene (default %(default)s)")
         p.add_argument("--workers", type=int, default=1, help="rendering processes (same bytes for any count)")
     a = ap.parse_args(argv)
     if a.kind == "grasp":

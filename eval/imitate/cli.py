@@ -40,6 +40,17 @@ PROFILES = {"paper": {},
                        "max_keyframes": 5}}
 OPTIONS = {"demos_per_task": int, "episodes": int, "steps": int, "batch_size": int, "lr": float,
            "resolution": int, "camera": str, "seed": int, "max_width": int, "language": str, "max_keyframes": int}
+HELP = {"demos_per_task": "keyframe demos per task (paper: 25; sample: 8)",
+        "episodes": "evaluation episodes per task and split (paper: 25; sample: 5)",
+        "steps": "Adam steps of policy training (paper: 4000; sample: 400)",
+        "batch_size": "training batch size (paper: 64; sample: 32)",
+        "lr": "Adam learning rate (default 1e-3)",
+        "resolution": "rendered frame side in px (paper: 224; sample: 96)",
+        "camera": "Meta-World camera (default corner4)",
+        "seed": "seed of the demos, examples, evaluation episodes and distractors (default 0)",
+        "max_width": "cap on the MAP's width (default: the backbone's)",
+        "language": "language pathway for backbones without language (default minilm)",
+        "max_keyframes": "most keyframe queries an episode (paper: 6; sample: 5)"}
 
 
 def _featurizer(model: str, seed: int):
@@ -55,7 +66,8 @@ def main(argv: list[str]) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", required=True, help="model name, checkpoint folder, 'oracle' or 'random'")
     ap.add_argument("--tasks", nargs="+", choices=TASKS, default=None, help="default: the two shared scenes")
-    ap.add_argument("--profile", choices=tuple(PROFILES), default="paper")
+    ap.add_argument("--profile", choices=tuple(PROFILES), default="paper",
+                    help="paper: the full setting; sample: about a minute on a CPU (default %(default)s)")
     ap.add_argument("--seeds", type=int, default=None, help="policy seeds 0..N-1 (default 3)")
     ap.add_argument("--language-blind", action="store_true", help="replace every instruction by the empty string")
     ap.add_argument("--phase", action="store_true", help="give the policy the keyframe index (an ablation)")
@@ -65,7 +77,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", type=Path, default=None,
                     help="default results/eval/imitate/<model name>[-language-blind]")
     for name, kind in OPTIONS.items():
-        ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None)
+        ap.add_argument("--" + name.replace("_", "-"), type=kind, default=None, help=HELP[name])
     a = ap.parse_args(argv)
     if a.seeds is not None and a.seeds < 1:
         ap.error(f"--seeds must be >= 1, got {a.seeds}")

@@ -48,23 +48,27 @@ PROFILES = {"paper": {}, "sample": {"episodes": 8, "resolution": 128, "stride": 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m eval intent", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--model", action="append", required=True)
+    ap.add_argument("--model", action="append", required=True,
+                    help="scorer, repeatable or a comma list: a V-Gen / R-R3M checkpoint, oracle, random, time "
+                         "or random-<preset>")
     ap.add_argument("--tasks", type=lambda s: tuple(t for t in s.split(",") if t), help="comma list")
     ap.add_argument("--episodes", type=int, help="per task")
-    ap.add_argument("--seed", type=int)
+    ap.add_argument("--seed", type=int, help="seed of the episodes and the random scorers (default 0)")
     ap.add_argument("--resolution", type=int, help="rendered frame size (videos: short side)")
     ap.add_argument("--stride", type=int, help="env steps between frames")
-    ap.add_argument("--camera")
-    ap.add_argument("--utterances", choices=("heldout", "caption"))
+    ap.add_argument("--camera", help="Meta-World camera (default corner)")
+    ap.add_argument("--utterances", choices=("heldout", "caption"),
+                    help="candidates: held-out imitation instructions or Sth-Sth-style captions (default heldout)")
     ap.add_argument("--video-frames", type=int, help="frames taken from each video")
     ap.add_argument("--plots", type=int, help="episodes in the figures")
     ap.add_argument("--videos", type=Path, help="score this folder of real videos instead")
-    ap.add_argument("--profile", choices=tuple(PROFILES), default="paper")
+    ap.add_argument("--profile", choices=tuple(PROFILES), default="paper",
+                    help="paper: the full setting; sample: about a minute on a CPU (default %(default)s)")
     ap.add_argument("--out", type=Path, help="default results/eval/intent/<models>")
     ap.add_argument("--cache", type=Path, help="episode cache (default $VOLTRON_EVAL_CACHE or "
                                                "~/.cache/voltron-repro/eval)")
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--threads", type=int)
+    ap.add_argument("--device", default="cpu", help="torch device the scorers run on (default %(default)s)")
+    ap.add_argument("--threads", type=int, help="torch threads (default: torch's own)")
     return ap
 
 
