@@ -7,6 +7,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/reasons.py
@@ -29,6 +30,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
@@ -56,6 +58,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
@@ -81,6 +84,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/manifest.py
       - pipeline/parts.py
@@ -94,6 +98,7 @@ stages:
     deps:
       - manifests/clips.parquet
       - pipeline/tokenize.py
+      - pipeline/language_files.py
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/errors.py
@@ -117,6 +122,7 @@ stages:
       - pipeline/__main__.py
       - pipeline/errors.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/manifest.py
       - models               # models/language.py, and the package it imports with
@@ -141,6 +147,7 @@ stages:
         - pipeline/embed.py
         - pipeline/index.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
         - pipeline/manifest.py
         - pipeline/parts.py
@@ -171,6 +178,7 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - eval/__init__.py
       - eval/data/__init__.py
@@ -193,6 +201,7 @@ stages:
       - eval/data/files.py
       - eval/data/mjrender.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - eval/__init__.py
       - eval/data/__init__.py
@@ -233,6 +242,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     params:
       - evaluate.profile
@@ -275,6 +285,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     params:
       - evaluate.profile
@@ -314,6 +325,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
       params:
         - evaluate.profile
@@ -353,6 +365,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
       params:
         - evaluate.profile
@@ -400,6 +413,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
       params:
         - evaluate.profile
@@ -430,6 +444,7 @@ stages:
       - eval/results.py
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     outs:
       - results/report.md:
@@ -466,6 +481,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -514,6 +530,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -557,6 +574,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -602,6 +620,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -646,6 +665,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -689,6 +709,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py

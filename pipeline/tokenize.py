@@ -25,7 +25,7 @@ SCHEMA = pa.schema([("row", pa.int64()), ("id", pa.string()), ("split", pa.strin
 def load_tokenizer(name: str = BUNDLED):
     """The WordPiece tokenizer: BUNDLED is the packaged all-MiniLM-L6-v2's (models.language, checked
     against its recorded digests), else a folder or a name in the local Hugging Face cache."""
-    from models.language import load_tokenizer as load
+    from .language_files import load_tokenizer as load
     try:
         return load("minilm" if name == BUNDLED else name)
     except FileNotFoundError as e:

@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.parts import Part
 from pipeline.sql import query, render
-from models.language import bundled_dir as bundled_tokenizer_dir
+from pipeline.language_files import bundled_dir as bundled_tokenizer_dir
 from pipeline.tokenize import load_tokenizer, tokenize
 
 

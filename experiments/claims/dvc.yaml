@@ -153,6 +153,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     params:
       - params.yaml: [evaluate.profile]
@@ -203,6 +204,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     params:
       - params.yaml: [evaluate.profile]
@@ -247,6 +249,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
@@ -290,6 +293,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
@@ -335,6 +339,7 @@ stages:
         - models
         - pipeline/__init__.py
         - pipeline/io.py
+        - pipeline/language_files.py
         - pipeline/progress.py
         - pipeline/layout.py
         - pipeline/errors.py
@@ -382,6 +387,7 @@ stages:
       - models
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
       - pipeline/layout.py
       - pipeline/errors.py
@@ -451,6 +457,7 @@ stages:
       - eval/__init__.py
       - pipeline/__init__.py
       - pipeline/io.py
+      - pipeline/language_files.py
       - pipeline/progress.py
     params:
       - experiments/claims/params.yaml: [claims_eval.init]
