@@ -1,3 +1,13 @@
+plots:                   # `dvc plots show` (offline: .dvc/plots/offline.html inlines vega); `dvc plots diff HEAD~1`
+  - results/curves:      # one chart per loss term (train-recon, val-loss, ...), a line per model
+      template: by-model
+      x: step
+      y: value
+  - results/report       # the report's figures: headline metric per task with intervals and baselines
+  - results/eval/intent/plots
+  - results/calibration/grasp/calibration.png
+  - results/calibration/refer/calibration.png
+
 stages:
   sample:
     cmd: python -m pipeline sample --out ${sample.out} --clips ${sample.clips} --seed ${sample.seed} --workers ${workers}
@@ -68,6 +78,7 @@ stages:
     outs:
       - shards:
           persist: true     # finished shards are verified and kept when a killed run is resumed
+          cache: false      # hashed in dvc.lock, not copied into .dvc/cache (the frames would take twice the disk)
       - manifests/frames.parquet
       - manifests/decode-rejects.parquet
 
@@ -134,7 +145,9 @@ stages:
   pretrain:
     foreach: ${pretrain.models}
     do:
-      cmd: python -m train fit --config train/configs/${item}.yaml
+      cmd: >-
+        python -m train fit --config train/configs/${item}.yaml
+        && mkdir -p results/train-logs && cp runs/${item}/csv/metrics.csv results/train-logs/${item}.csv
       deps:
         - manifests/index
         - manifests/frames.parquet
@@ -159,14 +172,23 @@ stages:
         - train/configs/${item}.yaml:
       outs:                # checkpoints (runs/<model>/checkpoints) hold absolute paths: kept, not tracked
         - runs/${item}/export
+        - results/train-logs/${item}.csv:   # the CSV log, where the curves stage reads every model's
+            cache: false
       metrics:
         - runs/${item}/metrics.json:
             cache: false
-      plots:               # not cached: it also logs examples/s, which varies run to run
-        - runs/${item}/csv/metrics.csv:
-            cache: false
-            x: step
-            y: train/loss_step
+
+  curves:                # one long CSV per loss term, every model in it: what `dvc plots show` overlays
+    cmd: python -m eval.curves --logs results/train-logs --out results/curves
+    deps:
+      - results/train-logs
+      - eval/curves.py
+      - eval/__init__.py
+      - pipeline/__init__.py
+      - pipeline/io.py
+    outs:
+      - results/curves:
+          cache: false
 
   # --- evaluation: proxy datasets in the real formats, then every model and baseline on every task ---
   proxy-grasp:

@@ -16,6 +16,7 @@ ENTRY_POINTS = [
     ("eval.control.cli", []),
     ("eval.control.demos.__main__", []),
     ("eval.control.verify", []),
+    ("eval.curves", []),
     ("eval.data.__main__", []),
     ("eval.imitate.cli", []),
     ("eval.intent.cli", []),

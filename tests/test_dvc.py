@@ -1,7 +1,12 @@
 """The DVC pipeline end to end on a tiny configuration: every stage runs, a second `dvc repro` is a
-no-op, and pointing `data.root` at another Sth-Sth folder is all it takes to switch datasets."""
+no-op, a fresh clone at another path reproduces it to the byte (`git status` clean, the same
+`dvc.lock`), `dvc plots show` renders offline, `dvc metrics diff HEAD~1` works after a commit, and
+pointing `data.root` at another Sth-Sth folder is all it takes to switch datasets."""
+import csv
+import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -13,7 +18,7 @@ import yaml
 from synth import make_dataset
 
 REPO = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]   # two full tiny repros and a partial one
 
 
 def sh(cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -33,8 +38,15 @@ def project(tmp_path) -> Path:
         shutil.copytree(REPO / package, work / package, ignore=shutil.ignore_patterns("__pycache__"))
     sh(work, "git", "init", "-q")
     sh(work, sys.executable, "-m", "dvc", "init", "-q")
+    shutil.copytree(REPO / ".dvc" / "plots", work / ".dvc" / "plots")      # the offline page and by-model template
+    shutil.copy(REPO / ".dvc" / "config", work / ".dvc" / "config")
     sh(work, sys.executable, "-m", "dvc", "config", "core.analytics", "false")
     return work
+
+
+def commit(work: Path, message: str) -> None:
+    sh(work, "git", "add", "-A")
+    sh(work, "git", "-c", "user.name=test", "-c", "user.email=test@example.org", "commit", "-q", "-m", message)
 
 
 def set_params(work: Path, **changes) -> None:
@@ -68,8 +80,19 @@ def test_repro_twice_and_switch_dataset(project):
     cfg = yaml.safe_load(recipe.read_text())
     cfg["data"] = {**cfg.get("data", {}), "batch_size": 4}
     recipe.write_text(yaml.safe_dump(cfg))
+    base = work / "train" / "configs" / "base.yaml"                # a logged row every step: train curves
+    base.write_text(base.read_text().replace("log_every_n_steps: 5", "log_every_n_steps: 1"))
+    commit(work, "code")
     dvc = (sys.executable, "-m", "dvc")
+    clone = work.parent / "elsewhere" / "clone"      # a fresh clone at another path runs beside this one
+    clone.parent.mkdir()
+    sh(work.parent, "git", "clone", "-q", str(work), str(clone))
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+    beside = subprocess.Popen([*dvc, "repro"], cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
     out = sh(work, *dvc, "repro").stdout
+    log = beside.communicate()[0]
+    assert beside.returncode == 0, f"the clone's dvc repro failed:\n{log[-5000:]}"
     for stage in ("sample", "ingest", "decode", "index", "tokenize", "embed", "pretrain@v-gen", "proxy-grasp",
                   "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
                   "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@mean-box", "calibrate@grasp",
@@ -99,6 +122,21 @@ def test_repro_twice_and_switch_dataset(project):
     again = sh(work, *dvc, "repro").stdout
     assert "Running stage" not in again
     assert "up to date" in sh(work, *dvc, "status").stdout.lower()
+    check_plots(work)
+    check_shards_not_cached(work)
+    commit(work, "run")                     # dvc.lock, the metrics and the curves (.gitignore lets git track them)
+    tracked = sh(work, "git", "ls-files").stdout.split()
+    assert "runs/v-gen/metrics.json" in tracked and "results/eval/grasp/v-gen/metrics.json" in tracked
+    assert "results/curves/val-loss.csv" in tracked and not any(t.startswith("shards/") for t in tracked)
+    # the clone reproduced every tracked output to the byte: what git status would find clean had it
+    # cloned the commit just made, and the same dvc.lock
+    changed = set(sh(work, "git", "diff", "--name-only", "HEAD~1", "HEAD").stdout.split())
+    assert "dvc.lock" in changed and "runs/v-gen/metrics.json" in changed
+    status = sh(clone, "git", "status", "--porcelain", "--untracked-files=all").stdout.splitlines()
+    assert {line[3:] for line in status} == changed      # the clone wrote nothing the commit does not hold
+    differing = [f for f in sorted(changed) if (clone / f).read_bytes() != (work / f).read_bytes()]
+    assert not differing, f"a fresh clone at another path wrote other bytes: {differing}"
+    shutil.rmtree(clone.parent)
     # a real download is a params change: point data.root at another Sth-Sth folder
     make_dataset(work / "other", n_train=4, n_val=1, n_test=0)
     set_params(work, data__root="other")
@@ -109,3 +147,35 @@ def test_repro_twice_and_switch_dataset(project):
     listed = sh(work, sys.executable, "-m", "pipeline", "sql", "--manifests", "manifests", "--format", "csv",
                 "SELECT count(*) AS n FROM clips").stdout
     assert listed.split() == ["n", "5"]
+    commit(work, "other dataset")
+    diff = json.loads(sh(work, *dvc, "metrics", "diff", "HEAD~1", "--json").stdout)
+    assert "runs/v-gen/metrics.json" in diff and "runs/r-r3m-vit/metrics.json" in diff       # trained on other clips
+    assert diff["runs/v-gen/metrics.json"]["val/loss"]["old"] != diff["runs/v-gen/metrics.json"]["val/loss"]["new"]
+
+
+def check_plots(work: Path) -> None:
+    """One chart per loss term with a line per model, the figures as images, and a page that needs no network."""
+    with open(work / "results" / "curves" / "val-loss.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["model"] for r in rows} == {"v-gen", "r-r3m-vit"} and all(float(r["value"]) > 0 for r in rows)
+    assert {r["model"] for r in csv.DictReader(open(work / "results" / "curves" / "train-recon.csv"))} == {"v-gen"}
+    shown = json.loads(sh(work, sys.executable, "-m", "dvc", "plots", "show", "--json").stdout)["data"]
+    assert shown["results/curves/train-loss.csv"][0]["type"] == "vega"
+    values = shown["results/curves/train-loss.csv"][0]["content"]["data"]["values"]
+    assert {v["model"] for v in values} == {"v-gen", "r-r3m-vit"}
+    assert shown["results/eval/intent/plots/scores-v-gen.png"][0]["type"] == "image"
+    assert shown["results/report/grasp.png"][0]["type"] == "image"
+    page = Path(sh(work, sys.executable, "-m", "dvc", "plots", "show", "-o", str(work.parent / "plots")).stdout
+                .strip().splitlines()[-1].removeprefix("file://")).read_text()
+    assert "vegaEmbed(" in page and "results/curves/val-loss.csv" in page
+    assert not re.search(r"<script[^>]*\bsrc=", page), "the page loads a script from the network"
+
+
+def check_shards_not_cached(work: Path) -> None:
+    """The shards are hashed in dvc.lock but not copied into the cache."""
+    lock = yaml.safe_load((work / "dvc.lock").read_text())
+    (shards,) = [o for o in lock["stages"]["decode"]["outs"] if o["path"] == "shards"]
+    assert shards["md5"].endswith(".dir") and shards["nfiles"] >= 1
+    first = hashlib.md5((work / "shards" / "frames-000000.tar").read_bytes()).hexdigest()
+    cached = {p.parent.name + p.name for p in (work / ".dvc" / "cache").rglob("*") if p.is_file()}
+    assert first not in cached and shards["md5"].removesuffix(".dir") not in cached

@@ -59,8 +59,9 @@ def test_labels_keep_both_classes_after_consumer_downsampling(proxy):
     for i in IDS:
         label = np.asarray(read(out / "label" / f"{i}.png"))
         assert set(np.unique(label)) <= {0, 128, 255}
-        square = Image.new("L", (640, 640), 255)
-        square.paste(Image.fromarray(label), (0, 80))
+        padded = np.full((640, 640), 255, np.uint8)            # padded to square, as the consumer does
+        padded[80:80 + label.shape[0], :label.shape[1]] = label
+        square = Image.fromarray(padded)
         for grid in (np.asarray(square.resize((80, 80), Image.NEAREST)),
                      label[::8, ::8]):                      # PIL cell centres; cv2 / torch cell starts
             assert {0, 128} <= set(np.unique(grid)), i

@@ -10,15 +10,9 @@ import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from eval.intent import (  # noqa: E402
-    Panel, average_ranks, contrast, plot_score_curves, spearman, task_progress, true_utterance_win_rate,
+    Panel, contrast, plot_score_curves, spearman, task_progress, true_utterance_win_rate,
 )
 from eval.intent.plots import score_figure  # noqa: E402
-
-
-def test_average_ranks_share_ties():
-    assert average_ranks([10, 20, 20, 30]).tolist() == [1, 2.5, 2.5, 4]
-    assert average_ranks([3, 1, 2]).tolist() == [3, 1, 2]
-    assert average_ranks([5, 5, 5]).tolist() == [2, 2, 2]
 
 
 def test_spearman_known_answers():
@@ -29,14 +23,6 @@ def test_spearman_known_answers():
     assert spearman([2, 1, 4, 3, 5], [1, 2, 3, 4, 5]) == pytest.approx(0.8)
     # ties: ranks [1, 2.5, 2.5, 4] vs [1, 2, 3, 4]: 4.5 / sqrt(4.5 * 5) = sqrt(0.9)
     assert spearman([1, 2, 2, 3], [1, 2, 3, 4]) == pytest.approx(np.sqrt(0.9))
-
-
-def test_spearman_agrees_with_scipy():
-    stats = pytest.importorskip("scipy.stats")
-    rng = np.random.default_rng(0)
-    for _ in range(5):
-        a, b = rng.integers(0, 6, 30).astype(float), rng.normal(size=30)
-        assert spearman(a, b) == pytest.approx(stats.spearmanr(a, b).statistic)
 
 
 def test_spearman_flat_score_is_zero_flat_progress_undefined():

@@ -96,3 +96,38 @@ def test_an_epoch_smaller_than_one_batch_is_an_error(data):
     dm.connect(PretrainModule(model="v-cond", size="tiny", resolution=64).data_needs)
     with pytest.raises(RunError, match="fewer than data.batch_size=10000"):
         dm.train_dataloader()
+
+
+def test_persistent_workers_serve_every_epoch_as_fresh_loaders_would(data, monkeypatch):
+    """One loader through a 3-epoch fit with 2 persistent workers: its workers start once (once for
+    validation), and every epoch's batches are that epoch's index in order, as per-epoch loaders give."""
+    from torch.utils.data import dataloader
+    m, s = data
+    started, seen = [], []
+    original = dataloader._MultiProcessingDataLoaderIter.__init__
+
+    def counting(self, loader):
+        started.append(loader)
+        original(self, loader)
+
+    monkeypatch.setattr(dataloader._MultiProcessingDataLoaderIter, "__init__", counting)
+
+    class Record(L.Callback):
+        def on_train_batch_end(self, trainer, module, outputs, batch, idx):
+            seen.append((int(batch["epoch"][0]), batch["position"].tolist()))
+
+    module = PretrainModule(model="v-cond", size="tiny", resolution=64, warmup_epochs=1)
+    dm = PretrainData(str(m), str(s), batch_size=4, num_workers=2)
+    trainer = L.Trainer(max_epochs=3, limit_val_batches=1, accelerator="cpu", logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, callbacks=[Record()],
+                        reload_dataloaders_every_n_epochs=1, use_distributed_sampler=False, deterministic=True)
+    trainer.fit(module, dm)
+    assert len(started) == 2 and started[0] is not started[1]            # train and validation, once each
+    fresh = PretrainData(str(m), str(s), batch_size=4, num_workers=0)
+    fresh.connect(module.data_needs)
+    for epoch in range(3):
+        ds = fresh._dataset(epoch)
+        want = [list(range(i, i + 4)) for i in range(0, len(ds) - len(ds) % 4, 4)]
+        assert [p for e, p in seen if e == epoch] == want
+        switched = dm._loaders[True].dataset[(epoch, 1)]                  # the kept dataset, moved to the epoch
+        assert torch.equal(switched["frames"], ds[1]["frames"]) and int(switched["epoch"]) == epoch

@@ -9,7 +9,9 @@ draw, computed here, never by editing cached tensors (the reference's in-place b
 
 `EpochSampler` gives each of `world` ranks an equal-sized, disjoint, interleaved slice of the epoch
 (rank r takes positions r, r + world, ...; the last `len % world` examples are left out so no rank
-waits) and can start after the examples a checkpoint has already consumed.
+waits) and can start after the examples a checkpoint has already consumed. Given an epoch, it yields
+(epoch, position) keys and `move_to` switches it to the next epoch: the dataset then reads that
+epoch's index where the key arrives, so one loader, and its persistent workers, serves every epoch.
 """
 from __future__ import annotations
 
@@ -184,7 +186,21 @@ class EpochDataset(Dataset):
     def __len__(self) -> int:
         return self.index.count(self.kind)
 
-    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
+    def _switch(self, epoch: int) -> None:
+        """Read `epoch`'s index (in the process that asks: a persistent worker, at an epoch's first key)."""
+        if epoch != self.epoch:
+            index = EpochIndex(self.manifests, epoch)
+            if index.count(self.kind) != len(self):
+                raise ValueError(f"epoch {epoch} has {index.count(self.kind)} {self.kind} examples, epoch "
+                                 f"{self.epoch} {len(self)}: one loader serves epochs of one length")
+            self.index, self.epoch = index, epoch
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict[str, torch.Tensor]:
+        """`key`: a position in this dataset's epoch, or (epoch, position) from an `EpochSampler`."""
+        if isinstance(key, tuple):
+            self._switch(int(key[0]))
+            key = key[1]
+        k = int(key)
         ex = self.index.example(self.kind, k)
         frames = []
         for f in ex.frames:
@@ -203,19 +219,26 @@ class EpochDataset(Dataset):
 
 
 
-class EpochSampler(Sampler[int]):
-    """Positions of rank `rank` of `world` in one epoch, from example `start` (already consumed) on."""
+class EpochSampler(Sampler):
+    """Positions of rank `rank` of `world` in one epoch, from example `start` (already consumed) on;
+    with an `epoch`, (epoch, position) keys."""
 
-    def __init__(self, n: int, rank: int = 0, world: int = 1, start: int = 0):
+    def __init__(self, n: int, rank: int = 0, world: int = 1, start: int = 0, epoch: int | None = None):
         if world < 1 or not 0 <= rank < world:
             raise ValueError(f"need 0 <= rank < world, got rank {rank}, world {world}")
         self.per_rank = n // world
+        self.rank, self.world = rank, world
+        self.move_to(epoch, start)
+
+    def move_to(self, epoch: int | None, start: int = 0) -> None:
+        """Serve `epoch` from example `start` on (the loader's next iteration reads it)."""
         if not 0 <= start <= self.per_rank:
             raise ValueError(f"start {start} outside this rank's {self.per_rank} examples")
-        self.rank, self.world, self.start = rank, world, start
+        self.epoch, self.start = epoch, start
 
     def __len__(self) -> int:
         return self.per_rank - self.start
 
-    def __iter__(self) -> Iterator[int]:
-        return iter(range(self.rank + self.start * self.world, self.per_rank * self.world, self.world))
+    def __iter__(self) -> Iterator[int] | Iterator[tuple[int, int]]:
+        positions = range(self.rank + self.start * self.world, self.per_rank * self.world, self.world)
+        return iter(positions) if self.epoch is None else ((self.epoch, k) for k in positions)

@@ -26,7 +26,7 @@ class PretrainData(L.LightningDataModule):
     def __init__(self, manifests: str = "manifests", shards: str = "shards", batch_size: int = 8,
                  num_workers: int | None = 0, features: bool = True, validate: bool = True, seed: int = 0,
                  frame_rule: Literal["paper", "reference"] | None = None, preprocess: Literal["v2", "v1"] | None = None,
-                 pin_memory: bool | None = None):
+                 pin_memory: bool | None = None, persistent_workers: bool = True):
         """What the model determines (example kind, alpha, resolution, captions, pixel scaling) comes
         from `connect()`, which the training module calls in its `setup`.
 
@@ -41,15 +41,18 @@ class PretrainData(L.LightningDataModule):
             frame_rule: the frame rule the index must have been drawn with (paper | reference; null: either)
             preprocess: the frame preprocessing the shards must hold (v2 | v1; null: either)
             pin_memory: page-locked batches for faster host-to-GPU copies; null: on when training on a GPU
+            persistent_workers: keep the worker processes from one epoch to the next (one loader serves
+                every epoch, switching its index file); applies when num_workers > 0
         """
         super().__init__()
         self.save_hyperparameters()
         self.needs: DataNeeds | None = None
         self._resume: tuple[int, int] | None = None     # (epoch, examples consumed per rank)
         self._shared: tuple[FrameStore, Captions | None] | None = None   # built once, for every epoch and worker
+        self._loaders: dict[bool, DataLoader] = {}       # train / validation, kept for the whole fit
 
     def connect(self, needs: DataNeeds) -> None:
-        self.needs, self._shared = needs, None
+        self.needs, self._shared, self._loaders = needs, None, {}
         self.transform = Transform(needs.resolution, needs.normalize)
         manifests = Path(self.hparams.manifests)
         if self.use_features:
@@ -74,12 +77,15 @@ class PretrainData(L.LightningDataModule):
                            "module does so in its setup)")
         return self.needs
 
-    def _dataset(self, epoch: int) -> EpochDataset:
-        h, n = self.hparams, self._need()
-        index = index_dir(Path(h.manifests)) / epoch_name(epoch)
+    def _check_epoch(self, epoch: int) -> None:
+        index = index_dir(Path(self.hparams.manifests)) / epoch_name(epoch)
         if not index.is_file():
             raise RunError(f"{index} is missing: the index stage wrote fewer epochs than training asks "
                            f"for (raise index.epochs in params.yaml or lower trainer.max_epochs)")
+
+    def _dataset(self, epoch: int) -> EpochDataset:
+        h, n = self.hparams, self._need()
+        self._check_epoch(epoch)
         if self._shared is None:
             self._shared = (FrameStore(h.manifests, h.shards),
                             Captions(Path(h.manifests), self.use_features) if n.captions else None)
@@ -94,27 +100,37 @@ class PretrainData(L.LightningDataModule):
         local = t.num_devices if t is not None else 1
         return max(0, min(16, len(os.sched_getaffinity(0)) // max(1, local) - 1))
 
-    def _loader(self, ds: EpochDataset, train: bool, start: int = 0) -> DataLoader:
-        t = self.trainer
+    def _loader(self, epoch: int, train: bool, start: int = 0) -> DataLoader:
+        """The loader of `epoch` from example `start`: built once per fit and split, then moved to each
+        new epoch, so persistent workers live through the fit."""
+        if train in self._loaders:
+            self._check_epoch(epoch)
+            loader = self._loaders[train]
+            loader.sampler.move_to(epoch, start)
+            return loader
+        ds, t = self._dataset(epoch), self.trainer
         rank, world = (t.global_rank, t.world_size) if t is not None else (0, 1)
+        if train and len(ds) // world < self.hparams.batch_size:
+            raise RunError(f"epoch {epoch} has {len(ds)} {self.needs.kind} examples ({len(ds) // world} per "
+                           f"rank), fewer than data.batch_size={self.hparams.batch_size}: not one full batch "
+                           f"(the last partial batch is dropped); lower the batch size or use more clips")
         pin = self.hparams.pin_memory
         if pin is None:
             pin = t is not None and t.strategy.root_device.type == "cuda"
-        return DataLoader(ds, batch_size=self.hparams.batch_size, sampler=EpochSampler(len(ds), rank, world, start),
-                          num_workers=self.workers(), drop_last=train, pin_memory=pin)
+        workers = self.workers()
+        loader = DataLoader(ds, batch_size=self.hparams.batch_size,
+                            sampler=EpochSampler(len(ds), rank, world, start, epoch=epoch),
+                            num_workers=workers, drop_last=train, pin_memory=pin,
+                            persistent_workers=self.hparams.persistent_workers and workers > 0)
+        self._loaders[train] = loader
+        return loader
 
     def train_dataloader(self) -> DataLoader:
         epoch = self.trainer.current_epoch if self.trainer else 0
         start = 0
         if self._resume is not None and self._resume[0] == epoch:
             start, self._resume = self._resume[1], None
-        ds = self._dataset(epoch)
-        world = self.trainer.world_size if self.trainer is not None else 1
-        if len(ds) // world < self.hparams.batch_size:
-            raise RunError(f"epoch {epoch} has {len(ds)} {self.needs.kind} examples ({len(ds) // world} per "
-                           f"rank), fewer than data.batch_size={self.hparams.batch_size}: not one full batch "
-                           f"(the last partial batch is dropped); lower the batch size or use more clips")
-        return self._loader(ds, train=True, start=start)
+        return self._loader(epoch, train=True, start=start)
 
     def epoch_length(self) -> int:
         """Examples of this kind in one epoch (every epoch file has the same count)."""
@@ -137,4 +153,4 @@ class PretrainData(L.LightningDataModule):
         self._resume = (epoch + 1, 0) if state.get("finished") else (epoch, consumed)
 
     def val_dataloader(self):
-        return self._loader(self._dataset(-1), train=False) if self.hparams.validate else []
+        return self._loader(-1, train=False) if self.hparams.validate else []

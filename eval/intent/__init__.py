@@ -8,8 +8,8 @@ V-Gen, R-R3M, any pairwise score and the baselines behind one ``score()``; ``tas
 episodes and writes the results; ``cli.py`` is ``python -m eval intent``. Those import torch and
 MuJoCo, so they are not imported here.
 """
-from .metrics import average_ranks, contrast, spearman, task_progress, true_utterance_win_rate
+from .metrics import contrast, spearman, task_progress, true_utterance_win_rate
 from .plots import Panel, plot_score_curves
 
-__all__ = ["Panel", "average_ranks", "contrast", "plot_score_curves", "spearman", "task_progress",
+__all__ = ["Panel", "contrast", "plot_score_curves", "spearman", "task_progress",
            "true_utterance_win_rate"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import scipy.stats
 
 MIN_START_DISTANCE = 1e-6
 
@@ -39,14 +40,6 @@ def task_progress(infos: Sequence[dict]) -> np.ndarray:
     return np.clip(1.0 - dist / dist[0], 0.0, 1.0)
 
 
-def average_ranks(x: Sequence[float]) -> np.ndarray:
-    """1-based ranks, ties sharing the mean of the ranks they span (as scipy.stats.rankdata)."""
-    values, inverse, counts = np.unique(np.asarray(x, dtype=np.float64), return_inverse=True,
-                                        return_counts=True)
-    first = np.cumsum(counts) - counts          # 0-based rank of each distinct value's first copy
-    return (first + (counts + 1) / 2.0)[inverse.reshape(-1)]
-
-
 def spearman(scores: Sequence[float], progress: Sequence[float]) -> float:
     """Spearman's rho of a score curve against progress, over the frames of one episode.
 
@@ -64,9 +57,7 @@ def spearman(scores: Sequence[float], progress: Sequence[float]) -> float:
         return float("nan")
     if np.ptp(s) == 0:
         return 0.0
-    rs, rp = average_ranks(s), average_ranks(p)
-    rs, rp = rs - rs.mean(), rp - rp.mean()
-    return float(rs @ rp / np.sqrt((rs @ rs) * (rp @ rp)))
+    return float(scipy.stats.spearmanr(s, p).statistic)
 
 
 def contrast(curves, true_index: int, distractors: Sequence[int], progress: Sequence[float]) -> float:

@@ -174,7 +174,7 @@ def load_demos(path: str | os.PathLike, n: int | None = None) -> list[dict]:
     else:
         try:
             with path.open("rb") as f:
-                paths = unpickle.load(f)               # never pickle.load: a pickle can run code
+                paths = unpickle.safe_load(f)              # never the standard unpickler: a pickle can run code
         except unpickle.ForbiddenGlobal as e:
             raise ValueError(f"{path}: {e}") from None
         except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError, TypeError) as e:

@@ -1,4 +1,4 @@
-"""Reading demo pickles without running their code: `pickle.load` calls whatever global a file names
+"""Reading demo pickles without running their code: the standard unpickler calls whatever global a file names
 (a "demo" can run `os.system` before any check), so demo files go through an unpickler that admits
 only what R3M's demo pickles hold: dicts, lists, tuples, strings, numbers, NumPy arrays, dtypes and
 scalars. Anything else is refused, naming the first forbidden global."""
@@ -31,6 +31,6 @@ class DemoUnpickler(pickle.Unpickler):
                               f"numbers, strings and NumPy arrays (nothing that runs code)")
 
 
-def load(f: io.BufferedIOBase):
-    """`pickle.load`, refusing every global outside ALLOWED."""
+def safe_load(f: io.BufferedIOBase):
+    """Unpickle `f`, refusing every global outside ALLOWED."""
     return DemoUnpickler(f).load()
