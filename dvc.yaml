@@ -210,7 +210,8 @@ stages:
     params:
       - proxy.grasp
     outs:
-      - data/eval/grasp
+      - data/eval/grasp:
+          cache: false   # hashed, not copied into .dvc/cache (288 MB): regenerated from its seed
 
   proxy-refer:
     cmd: >-
@@ -233,7 +234,8 @@ stages:
     params:
       - proxy.refer
     outs:
-      - data/eval/refer
+      - data/eval/refer:
+          cache: false   # hashed, not copied into .dvc/cache (39 MB): regenerated from its seed
 
   evaluate:              # metrics.json: {metric: {mean, ci95, n}}; details.json: seeds, folds, history; items.json: per-image counts
     matrix:
