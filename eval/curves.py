@@ -30,7 +30,7 @@ def terms(header: list[str]) -> dict[str, str]:
     for col in header:
         split, _, name = col.partition("/")
         if split == "train" and name.endswith("_step"):
-            out[f"train-{name[:-len('_step')]}"] = col
+            out[f"train-{name.removesuffix('_step')}"] = col
         elif split == "val" and not name.endswith("_epoch"):
             out[f"val-{name}"] = col
     return out

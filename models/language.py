@@ -14,8 +14,7 @@ import hashlib
 import torch
 import torch.nn as nn
 
-from pipeline.language_files import (BUNDLED_SHA256, IntegrityError, bundled_dir, load_tokenizer,  # noqa: F401
-                                     missing_message, verified)
+from pipeline.language_files import bundled_dir, load_tokenizer, missing_message
 
 CLS_ID, SEP_ID, PAD_ID = 101, 102, 0
 
@@ -25,8 +24,6 @@ def vocabulary_digest(source: str = "minilm") -> str:
     import json
     vocab = load_tokenizer(source).get_vocab()
     return hashlib.sha256(json.dumps(sorted(vocab.items())).encode()).hexdigest()[:16]
-
-
 
 
 def build_language_model(source: str = "minilm", config: dict | None = None) -> nn.Module:

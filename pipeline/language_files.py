@@ -63,5 +63,3 @@ def load_tokenizer(source: str = "minilm"):
         return AutoTokenizer.from_pretrained(name, local_files_only=True)
     except OSError as e:
         raise FileNotFoundError(missing_message(name)) from e
-
-

@@ -23,8 +23,8 @@ SCHEMA = pa.schema([("row", pa.int64()), ("id", pa.string()), ("split", pa.strin
 
 
 def load_tokenizer(name: str = BUNDLED):
-    """The WordPiece tokenizer: BUNDLED is the packaged all-MiniLM-L6-v2's (models.language, checked
-    against its recorded digests), else a folder or a name in the local Hugging Face cache."""
+    """The WordPiece tokenizer: BUNDLED is the packaged all-MiniLM-L6-v2's (pipeline/language_files.py,
+    checked against its recorded digests), else a folder or a name in the local Hugging Face cache."""
     from .language_files import load_tokenizer as load
     try:
         return load("minilm" if name == BUNDLED else name)

@@ -245,7 +245,7 @@ def test_load_errors_say_which_file_to_put_where(tmp_path):
 
 def test_the_packaged_language_model_is_checked_against_its_recorded_digests(tmp_path):
     import shutil
-    from models.language import BUNDLED_SHA256, IntegrityError, bundled_dir, verified
+    from pipeline.language_files import BUNDLED_SHA256, IntegrityError, bundled_dir, verified
     folder = bundled_dir()                                    # the installed package passes
     copy = tmp_path / "model"
     shutil.copytree(folder, copy)
