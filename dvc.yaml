@@ -260,6 +260,7 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/baselines.py
       - eval/oracle.py
       - eval/__init__.py
@@ -303,6 +304,7 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/baselines.py
       - eval/oracle.py
       - eval/__init__.py
@@ -345,6 +347,7 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/__init__.py
         - models
         - pipeline/__init__.py
@@ -384,6 +387,7 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/routing.py
         - eval/__init__.py
         - models
@@ -432,6 +436,7 @@ stages:
         - eval/plugins.py
         - eval/results.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/images.py
         - eval/__init__.py
         - models
@@ -464,6 +469,7 @@ stages:
       - eval/stats.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/results.py
       - pipeline/__init__.py
@@ -495,6 +501,7 @@ stages:
       - pipeline/video.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/control/__init__.py
       - eval/features.py
       - eval/featurizer.py
@@ -549,6 +556,7 @@ stages:
       - pipeline/sample/rollout.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/routing.py
       - models
@@ -593,6 +601,7 @@ stages:
       - pipeline/sample/rollout.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/routing.py
       - models
@@ -639,6 +648,7 @@ stages:
       - pipeline/sample/rollout.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/routing.py
       - models
@@ -684,6 +694,7 @@ stages:
       - pipeline/sample/rollout.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/routing.py
       - models
@@ -728,6 +739,7 @@ stages:
       - pipeline/sample/rollout.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/images.py
       - eval/routing.py
       - models

@@ -17,7 +17,8 @@ and a higher grasp learning rate (the proxies are ~100x smaller than the real da
 fed 224 px (ResNet-50's sample recipe trains at 112); tokens z-scored by training statistics and
 projected to one width (64) with 4 MAP heads, so heads have one capacity whatever the backbone; the
 25-latent MAP started routed to its grid cells (eval/routing.py); refer boxes predicted as offsets
-from the training mean box; bf16 autocast on the CPU. Any option given explicitly overrides the
+from the training mean box; bf16 autocast where the CPU does bf16 in hardware, fp32 elsewhere
+(eval/precision.py). Any option given explicitly overrides the
 profile. Writes <out>/metrics.json (headline numbers, for `dvc metrics show`), details.json (seeds,
 folds, per-epoch history, config, data digest), items.json (per-image counts for intervals and
 comparisons) and timings.json (seconds, cache hits: not tracked by DVC). Exit status 2 on malformed
@@ -34,9 +35,10 @@ from pathlib import Path
 import torch
 
 from .images import DataError
+from .precision import CHOICES, resolve
 from .results import write_results
 
-SAMPLE_COMMON = {"width": 64, "map_heads": 4, "standardize": True, "precision": "bf16", "resolution": 224}
+SAMPLE_COMMON = {"width": 64, "map_heads": 4, "standardize": True, "precision": "auto", "resolution": 224}
 PROFILES = {
     "grasp": {"paper": {}, "sample": {**SAMPLE_COMMON, "epochs": 10, "batch_size": 16, "lr": 3e-3, "folds": 1,
                                       "route": True}},
@@ -96,8 +98,9 @@ def add_task_options(p: argparse.ArgumentParser, task: str) -> None:
     p.add_argument("--map-heads", type=int, help="MAP heads (default: 2 x the backbone's)")
     p.add_argument("--standardize", action=argparse.BooleanOptionalAction, default=None,
                    help="z-score token dimensions by training statistics")
-    p.add_argument("--precision", choices=("fp32", "bf16"),
-                   help="fp32, or bf16 CPU autocast of backbone and head (default: the profile's)")
+    p.add_argument("--precision", choices=CHOICES,
+                   help="fp32, bf16 CPU autocast of backbone and head, or auto: bf16 where the CPU has "
+                        "bf16 instructions (default: the profile's)")
     p.add_argument("--schedule", choices=("constant", "cosine"),
                    help="learning-rate schedule: constant (the reference) or cosine decay to 0 (default constant)")
     p.add_argument("--resolution", type=int, help="side the backbone is fed (default: the model's own)")
@@ -130,6 +133,7 @@ def task_config(task: str, a: argparse.Namespace):
     profile.pop("resolution", None)
     cfg = replace(Config(), **profile)
     cfg = replace(cfg, **{f.name: getattr(a, f.name) for f in fields(Config) if getattr(a, f.name, None) is not None})
+    cfg = replace(cfg, precision=resolve(cfg.precision))
     if cfg.seeds < 1 or a.workers < 1:
         raise ModelError(f"--seeds and --workers must be >= 1, got {cfg.seeds} and {a.workers}")
     if task == "grasp" and cfg.extractor in ("mean", "cls"):

@@ -147,6 +147,7 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/baselines.py
       - eval/oracle.py
       - eval/__init__.py
@@ -198,6 +199,7 @@ stages:
       - eval/plugins.py
       - eval/results.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/baselines.py
       - eval/oracle.py
       - eval/__init__.py
@@ -244,6 +246,7 @@ stages:
         - pipeline/sample/rollout.py
         - eval/__init__.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/images.py
         - eval/routing.py
         - models
@@ -288,6 +291,7 @@ stages:
         - pipeline/sample/rollout.py
         - eval/__init__.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/images.py
         - eval/routing.py
         - models
@@ -334,6 +338,7 @@ stages:
         - pipeline/sample/rollout.py
         - eval/__init__.py
         - eval/__main__.py
+        - eval/precision.py
         - eval/images.py
         - eval/routing.py
         - models
@@ -377,6 +382,7 @@ stages:
       - pipeline/video.py
       - eval/__init__.py
       - eval/__main__.py
+      - eval/precision.py
       - eval/control/__init__.py
       - eval/features.py
       - eval/featurizer.py
