@@ -422,9 +422,7 @@ stages:
     cmd: >-
       python -m eval.claims --runs runs/claims --results results/claims/eval --baselines results/eval
       --out results/claims --params experiments/claims/params.yaml --header "Made by \`dvc repro experiments/claims/dvc.yaml\` at commit
-      $(git rev-parse --short HEAD 2>/dev/null || echo unknown) on a CPU PyTorch runs at
-      $(python -c 'import torch; print(torch.backends.cpu.get_cpu_capability())') (eval/precision.py: bf16 heads only
-      with bf16 instructions; the README's Claims section says how long it took)"
+      $(git rev-parse --short HEAD 2>/dev/null || echo unknown) (the README's Claims section says how long it took)"
     deps:
       - runs/claims/v-cond/metrics.json
       - runs/claims/v-cond/csv/metrics.csv
