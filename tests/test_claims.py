@@ -191,3 +191,27 @@ def test_report_reads_only_the_listed_initialisations_and_reuses_a_checked_share
     assert main(argv[:-2]) == 2                        # default: all seven, and v-dual's init is missing
     (results.runs / "probe-short" / "init" / "model.safetensors").write_bytes(b"other")
     assert main(argv) == 2                             # a probe init that is not v-cond's is not reused
+
+
+def test_a_run_of_grasp_and_refer_alone_judges_only_their_claims_and_names_the_rest(tmp_path):
+    """claims-gpu evaluates grasp and refer only, without the probe: the other claims are left out of
+    claims.json (never judged on missing data) and named in the report."""
+    from eval.claims.__main__ import main
+    from eval.claims.report import PROBES
+    results, out = _results_tree(tmp_path), tmp_path / "out"
+    for task in ("control", "imitate", "intent"):
+        shutil.rmtree(results.results / task)
+    for p in PROBES[::2]:                                  # the probe runs (v-cond is a model too)
+        shutil.rmtree(results.runs / p)
+    common = ["--runs", str(results.runs), "--results", str(results.results), "--baselines", str(results.baselines),
+              "--out", str(out), "--probes", "--batch", "128"]
+    assert main([*common, "--tasks", "grasp", "refer"]) == 0
+    ids = [c["id"] for c in json.loads((out / "claims.json").read_text())]
+    assert ids == [c.id for c in CLAIMS if c.task in ("pretrain", "grasp", "refer")]
+    assert {c.task for c in CLAIMS} == {"pretrain", "grasp", "refer", "control", "intent"}
+    text = (out / "report.md").read_text()
+    assert "`v-gen-intent-over-r-r3m`" in text.split("Not run here")[1].split("\n")[0]
+    assert "Scaling probe" not in text and "## control" not in text
+    assert "| v-cond | 1280 | 163840 |" in text                      # examples = steps x the given batch
+    assert main(common) == 2                                            # all tasks asked for: control is missing
+    assert main([*common, "--tasks", "grasp", "push"]) == 2             # not a task

@@ -1,5 +1,6 @@
 """python -m eval.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
-[--out results/claims] [--header TEXT] [--params FILE | --init MODEL ...]: the claims experiment's verdicts, report and figures."""
+[--out results/claims] [--header TEXT] [--params FILE | --init MODEL ...] [--tasks TASK ...]
+[--probes [RUN ...]] [--batch N]: the claims experiment's verdicts, report and figures."""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from .catalog import Results
-from .report import MODELS, build
+from .report import MODELS, PROBES, TASKS, build
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,10 +28,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--init", nargs="*", default=list(MODELS), metavar="MODEL",
                     help="the models whose own random initialisation was evaluated (default: all seven)")
     ap.add_argument("--params", type=Path, help="read --init from this file's claims_eval.init (the experiment's params)")
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS), metavar="TASK",
+                    help="the evaluations that ran; claims on the others are left out (default: all five)")
+    ap.add_argument("--probes", nargs="*", default=list(PROBES), metavar="RUN",
+                    help="the scaling probe's runs (`--probes` alone: none; default %(default)s)")
+    ap.add_argument("--batch", type=int, default=16, help="the runs' batch size (default %(default)s)")
     a = ap.parse_args(argv)
     try:
         init = a.init if a.params is None else yaml.safe_load(a.params.read_text())["claims_eval"]["init"]
-        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header, tuple(init))
+        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header, tuple(init), tuple(a.tasks),
+                       tuple(a.probes), a.batch)
     except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError, yaml.YAMLError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -38,13 +38,23 @@ class Claim:
     paper_effect: float
     effect: Callable[[Results], dict]
 
+    @property
+    def task(self) -> str:
+        """What it reads: "pretrain" (the loss curves) or an evaluation task."""
+        return getattr(self.effect, "task", "pretrain")
+
+
+def _on(task: str, effect: Callable[[Results], dict]) -> Callable[[Results], dict]:
+    effect.task = task                  # the evaluation it reads (Claim.task)
+    return effect
+
 
 def _task(task: str, metric: str, a: str, b: str) -> Callable[[Results], dict]:
-    return lambda r: effects.difference(r.row(task, a), r.row(task, b), metric)
+    return _on(task, lambda r: effects.difference(r.row(task, a), r.row(task, b), metric))
 
 
 def _intent(a: str, b: str) -> Callable[[Results], dict]:
-    return lambda r: effects.difference(r.scorer(a), r.scorer(b), "contrast")
+    return _on("intent", lambda r: effects.difference(r.scorer(a), r.scorer(b), "contrast"))
 
 
 _GRASP = ("grasp `top1_pct` of {a} minus {b} (4 head seeds each, paired bootstrap over the 400 test images); "
@@ -59,7 +69,8 @@ CLAIMS: tuple[Claim, ...] = (
           "Conditioning on language lowers masked-reconstruction loss at equal steps (V-Cond vs no-language).",
           "paper l.811, l.818",
           "(no-language - V-Cond) / no-language training reconstruction loss at the same steps and masks, "
-          "second half of training, blocks of 80 steps (t-interval over blocks); the paper gives curves only: "
+          "second half of training, blocks of 8 logged steps (80 optimiser steps in the CPU run; t-interval over "
+          "blocks); the paper gives curves only: "
           "smallest effect of interest 1 %",
           0.01, lambda r: curves.relative_gap(r.curve("v-cond", "train/recon_step"),
                                               r.curve("v-cond-nolang", "train/recon_step"))),

@@ -22,11 +22,15 @@ CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r
 IMITATE = ("v-cond", "v-dual", "v-gen")
 BASELINES = eval_report.BASELINES
 HEADLINE = {task: eval_report.TASKS[task][0] for task in eval_report.TASKS}
+TASKS = ("grasp", "refer", "control", "imitate", "intent")
 
 
-def judge(results: Results) -> list[dict]:
+def judge(results: Results, tasks: tuple[str, ...] = TASKS) -> list[dict]:
+    """The verdict of every claim whose evaluation is among `tasks` (the loss-curve claims always)."""
     out = []
     for c in CLAIMS:
+        if c.task != "pretrain" and c.task not in tasks:
+            continue
         effect = c.effect(results)
         out.append({"id": c.id, "claim": c.claim, "paper_source": c.paper_source, "measure": c.measure,
                     "effect": {k: effect[k] for k in ("mean", "ci95", "n")}, "paper_effect": c.paper_effect,
@@ -99,10 +103,10 @@ def _metric_table(task: str, rows: dict) -> list[str]:
     return lines
 
 
-def _probe_table(results: Results) -> list[str]:
+def _probe_table(results: Results, probes: tuple[str, ...]) -> list[str]:
     lines = ["| run | steps | val recon | grasp trained | grasp own init | grasp trained - init | refer trained "
              "| refer own init | refer trained - init |", "|---" * 9 + "|"]
-    for p in PROBES:
+    for p in probes:
         m = json.loads((results.runs / p / "metrics.json").read_text())
         cells = [p, str(m["steps"]), f"{m.get('val/recon', float('nan')):.4f}"]
         for task in ("grasp", "refer"):
@@ -113,25 +117,25 @@ def _probe_table(results: Results) -> list[str]:
     return lines
 
 
-def _pretrain_table(results: Results) -> list[str]:
+def _pretrain_table(results: Results, batch: int) -> list[str]:
     keys = ("val/recon", "val/lm", "val/ppl", "val/mlm", "val/mlm_ppl", "val/lang_accuracy", "val/tcn_accuracy")
     lines = ["| model | steps | examples | " + " | ".join(keys) + " |", "|---" * (len(keys) + 3) + "|"]
     for m in MODELS:
         d = json.loads((results.runs / m / "metrics.json").read_text())
         vals = [f"{d[k]:.4g}" if k in d else "–" for k in keys]
-        lines.append(f"| {m} | {d['steps']} | {d['steps'] * 16} | " + " | ".join(vals) + " |")
+        lines.append(f"| {m} | {d['steps']} | {d['steps'] * batch} | " + " | ".join(vals) + " |")
     return lines
 
 
 def curve_figure(results: Results, models: tuple[str, ...], columns: dict[str, str], ylabel: str, path: Path,
-                 transform=None, log: bool = False) -> None:
+                 transform=None, log: bool = False, batch: int = 16) -> None:
     plt = eval_report._figure_setup()
     fig, ax = plt.subplots(figsize=(5.6, 3.4))
     for k, m in enumerate(models):
         steps, values = results.curve(m, columns[m])
         values = transform(values) if transform else values
         ax.plot(steps, curves.smooth(values), color=f"C{k}", linewidth=1.3, label=f"{m} ({columns[m].split('/')[1]})")
-    ax.set_xlabel("optimiser step (batch 16)")
+    ax.set_xlabel(f"optimiser step (batch {batch})")
     if log:
         ax.set_yscale("log")
     eval_report._finish(plt, fig, ax, ylabel, f"{ylabel}, smoothed over 5 logged steps", path)
@@ -168,19 +172,23 @@ def copy_intent_curves(results: Results, figures: Path) -> list[str]:
     return names
 
 
-def build(results: Results, out: Path, header: str = "", init: tuple[str, ...] = MODELS) -> list[dict]:
-    """`init`: the models whose own initialisation was evaluated (experiments/claims/params.yaml claims_eval.init)."""
-    unknown = sorted(set(init) - set(MODELS))
+def build(results: Results, out: Path, header: str = "", init: tuple[str, ...] = MODELS,
+          tasks: tuple[str, ...] = TASKS, probes: tuple[str, ...] = PROBES, batch: int = 16) -> list[dict]:
+    """`init`: the models whose own initialisation was evaluated (experiments/claims/params.yaml claims_eval.init);
+    `tasks`: the evaluations that ran (claims on the others are left out and named in the report);
+    `probes`: the scaling probe's runs (none: no probe section); `batch`: the runs' batch size."""
+    unknown = sorted(set(init) - set(MODELS)) + sorted(set(tasks) - set(TASKS))
     if unknown:
-        raise ValueError(f"--init {' '.join(unknown)}: not a claims model ({', '.join(MODELS)})")
-    claims = judge(results)
+        raise ValueError(f"--init / --tasks {' '.join(unknown)}: not a claims model ({', '.join(MODELS)}) "
+                         f"or task ({', '.join(TASKS)})")
+    claims = judge(results, tasks)
     write_json(out / "claims.json", claims)
     figures = out / "figures"
-    rows = {task: _rows(results, task, tuple(init)) for task in ("grasp", "refer", "control", "imitate", "intent")}
+    rows = {task: _rows(results, task, tuple(init)) for task in TASKS if task in tasks}
     curve_figure(results, ("v-cond", "v-cond-nolang", "r-mvp"), {m: "train/recon_step" for m in MODELS},
-                 "reconstruction loss", figures / "reconstruction.png")
+                 "reconstruction loss", figures / "reconstruction.png", batch=batch)
     curve_figure(results, ("v-gen", "r-m3ae"), {"v-gen": "train/lm_step", "r-m3ae": "train/mlm_step"},
-                 "language perplexity", figures / "language.png", transform=np.exp, log=True)
+                 "language perplexity", figures / "language.png", transform=np.exp, log=True, batch=batch)
     for task, task_rows in rows.items():
         if task == "intent":
             intent_figure(task_rows, figures / "intent.png")
@@ -188,11 +196,12 @@ def build(results: Results, out: Path, header: str = "", init: tuple[str, ...] =
             eval_report.task_figure(task, {n: r["metrics"] for n, r in task_rows.items()}, figures / f"{task}.png")
     curves_png = copy_intent_curves(results, figures)
     with atomic_output(out / "report.md") as tmp:
-        tmp.write_text(markdown(claims, results, rows, header, curves_png))
+        tmp.write_text(markdown(claims, results, rows, header, curves_png, probes, batch))
     return claims
 
 
-def markdown(claims: list[dict], results: Results, rows: dict, header: str, intent_curves: list[str]) -> str:
+def markdown(claims: list[dict], results: Results, rows: dict, header: str, intent_curves: list[str],
+             probes: tuple[str, ...] = PROBES, batch: int = 16) -> str:
     from .effects import __doc__ as rule
     verdicts = {v: sum(c["verdict"] == v for c in claims) for v in (effects.REPRODUCED, effects.INCONCLUSIVE,
                                                                     effects.NOT_REPRODUCED)}
@@ -206,13 +215,20 @@ def markdown(claims: list[dict], results: Results, rows: dict, header: str, inte
                      f"**{c['verdict']}** |")
     lines += ["", "## Verdict rule", "", rule.split("\n\n", 2)[-1].strip(), "", "## How each claim is measured", ""]
     lines += [f"- `{c['id']}` ({c['paper_source']}): {c['measure']}." for c in claims]
-    lines += ["", "## Pretraining (final validation losses)", "", *_pretrain_table(results), "",
-              "![reconstruction](figures/reconstruction.png)", "", "![language](figures/language.png)", "",
-              "## Scaling probe (V-Cond)", "", *_probe_table(results), ""]
+    left = [c.id for c in CLAIMS if c.task not in rows and c.task != "pretrain"]
+    if left:
+        lines += ["", f"Not run here, so not judged: {', '.join(f'`{i}`' for i in left)} (no "
+                  f"{', '.join(t for t in TASKS if t not in rows)} evaluation)."]
+    lines += ["", "## Pretraining (final validation losses)", "", *_pretrain_table(results, batch), "",
+              "![reconstruction](figures/reconstruction.png)", "", "![language](figures/language.png)", ""]
+    if probes:
+        lines += ["## Scaling probe (V-Cond)", "", *_probe_table(results, probes), ""]
     for task in ("grasp", "refer"):
-        lines += [f"## {task}: trained vs own initialisation and the frozen random network", "",
-                  *_transfer_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
+        if task in rows:
+            lines += [f"## {task}: trained vs own initialisation and the frozen random network", "",
+                      *_transfer_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
     for task in ("control", "imitate", "intent"):
-        lines += [f"## {task}", "", *_metric_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
+        if task in rows:
+            lines += [f"## {task}", "", *_metric_table(task, rows[task]), "", f"![{task}](figures/{task}.png)", ""]
     lines += [f"![{name}](figures/{name})" for name in intent_curves]
     return "\n".join(lines) + "\n"

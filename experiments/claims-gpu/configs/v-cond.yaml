@@ -1,0 +1,3 @@
+# v-cond at ViT-S on the claims-gpu set, read over base.yaml
+model: {model: v-cond}
+trainer: {default_root_dir: runs/claims-gpu/v-cond}
