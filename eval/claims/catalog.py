@@ -57,9 +57,10 @@ def _intent(a: str, b: str) -> Callable[[Results], dict]:
     return _on("intent", lambda r: effects.difference(r.scorer(a), r.scorer(b), "contrast"))
 
 
-_GRASP = ("grasp `top1_pct` of {a} minus {b} (4 head seeds each, paired bootstrap over the 400 test images); "
+_SEEDS = "means over head seeds: 4 in the CPU run, 3 in claims-gpu"
+_GRASP = ("grasp `top1_pct` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the 400 test images); "
           "paper: Top-1 % {pa} vs {pb}")
-_REFER = ("refer `acc25` of {a} minus {b} (4 head seeds each, paired bootstrap over the test images); "
+_REFER = ("refer `acc25` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "
           "paper: total {pa} vs {pb}")
 _CONTROL = ("control `success` of {a} minus {b} (3 policy seeds x 5 held-out episodes, paired over episodes); "
             "paper (Franka Kitchen, n = 10 demos, l.923-927): {pa} vs {pb} %")
