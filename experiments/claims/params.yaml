@@ -1,6 +1,7 @@
-# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, ~90 min on
-# 2 CPU cores. Opt-in: the root `dvc repro` never runs it. Decoding, tokenizing, embedding, the
-# evaluation profile, seeds, cache and workers are the root params.yaml's (dvc.yaml `vars`).
+# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, 105.5 min
+# from a fresh clone on 2 AVX2 cores (README "Claims"). Opt-in: the root `dvc repro` never runs it.
+# Decoding, tokenizing, embedding, the evaluation profile, seeds, cache and workers are the root
+# params.yaml's (dvc.yaml `vars`).
 sample:                     # more clips, tasks and cameras than the default sample, none of them evaluated
   out: data/claims/clips
   clips: 1280               # 32 tasks x 5 cameras x 8
