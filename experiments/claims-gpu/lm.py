@@ -50,6 +50,7 @@ def pack(manifests: Path, refer: Path, out: Path) -> dict:
     from safetensors.torch import save_file
 
     from models.language import build_language_model
+    from pipeline.io import atomic_output
     from pipeline.language_files import bundled_dir, load_tokenizer
     lm, tok = build_language_model("minilm"), load_tokenizer("minilm")
     keep = torch.tensor(used_ids(tok, manifests, refer))
@@ -61,10 +62,8 @@ def pack(manifests: Path, refer: Path, out: Path) -> dict:
     for name in TOKENIZER_FILES:
         if (bundled_dir() / name).is_file():
             meta[name] = (bundled_dir() / name).read_text()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".tmp")
-    save_file(state, str(tmp), metadata=meta)
-    tmp.replace(out)
+    with atomic_output(out) as tmp:
+        save_file(state, str(tmp), metadata=meta)
     return {"rows": len(keep), "bytes": out.stat().st_size}
 
 

@@ -145,9 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     except (PackError, OSError, KeyError, ValueError, yaml.YAMLError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    parts = {p.name: size(p) for p in sorted(out.iterdir())}
-    total = sum(parts.values()) + tracked_bytes()
-    print(json.dumps({"clips": counts, "bytes": parts, "tracked": tracked_bytes(), "total": total,
+    parts, tracked = {p.name: size(p) for p in sorted(out.iterdir())}, tracked_bytes()
+    total = sum(parts.values()) + tracked
+    print(json.dumps({"clips": counts, "bytes": parts, "tracked": tracked, "total": total,
                       "limit": LIMIT}, indent=1))
     if total > LIMIT:
         print(f"error: {out} and the tracked files come to {total / 2**20:.1f} MiB, over the device's "
