@@ -57,7 +57,7 @@ def _intent(a: str, b: str) -> Callable[[Results], dict]:
     return _on("intent", lambda r: effects.difference(r.scorer(a), r.scorer(b), "contrast"))
 
 
-_SEEDS = "means over head seeds: 4 in the CPU run, 3 in claims-gpu"
+_SEEDS = "means over head seeds: 2 in the CPU run, 3 in claims-gpu"
 _GRASP = ("grasp `top1_pct` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the 400 test images); "
           "paper: Top-1 % {pa} vs {pb}")
 _REFER = ("refer `acc25` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "

@@ -26,7 +26,7 @@ probe_init:                 # probes whose own initialisation is evaluated: prob
 
 claims_eval:
   tasks: [grasp, refer]
-  seeds: 4                  # grasp / refer head seeds: 4 take as long as 3 on 2 workers (the root's baselines run 5)
+  seeds: 2                  # grasp / refer head seeds: one round on 2 workers (4 were two rounds, ~7 min more; the root's baselines run 5)
   init: [v-cond, r-mvp]     # models whose own random initialisation is evaluated beside them (the acceptance pair;
                             # all seven took 14 more evaluations, ~15 min: README "Claims")
   control_args: --seeds 0 1 2 --episodes 5    # over the sample profile: 15 held-out episodes a run
