@@ -82,6 +82,10 @@ def test_repro_twice_and_switch_dataset(project):
     recipe.write_text(yaml.safe_dump(cfg))
     base = work / "train" / "configs" / "base.yaml"                # a logged row every step: train curves
     base.write_text(base.read_text().replace("log_every_n_steps: 5", "log_every_n_steps: 1"))
+    stages = work / "dvc.yaml"           # 2 intent episodes a task, not the profile's 8: rendering them was a third of the test
+    text = stages.read_text()
+    assert text.count("--out results/eval/intent") == 1
+    stages.write_text(text.replace("--out results/eval/intent", "--episodes 2 --out results/eval/intent"))
     commit(work, "code")
     dvc = (sys.executable, "-m", "dvc")
     clone = work.parent / "elsewhere" / "clone"      # a fresh clone at another path runs beside this one

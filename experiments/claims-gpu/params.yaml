@@ -10,7 +10,7 @@ index:                      # drawn there, after decoding: 40 epochs is R-R3M's 
 models: [v-cond, v-cond-nolang, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
 eval:
   tasks: [grasp, refer]
-  seeds: 3                  # head seeds (the CPU run's 4 would not fit: README "claims-gpu")
+  seeds: 3                  # head seeds (the CPU run has 2, one round on its 2 workers; 3 fit here: README "claims-gpu")
   init: [v-cond, r-mvp]     # the acceptance pair, against their own random initialisation
   baselines:
     grasp: [oracle, random, prior, chance]            # as the root params.yaml's evaluate.baselines

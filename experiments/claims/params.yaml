@@ -1,4 +1,4 @@
-# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, 105.5 min
+# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, 85.1 min
 # from a fresh clone on 2 AVX2 cores (README "Claims"). Opt-in: the root `dvc repro` never runs it.
 # Decoding, tokenizing, embedding, the evaluation profile, seeds, cache and workers are the root
 # params.yaml's (dvc.yaml `vars`).
