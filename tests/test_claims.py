@@ -166,6 +166,9 @@ def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
     text = (out / "report.md").read_text()
     assert "header line" in text and all(f"`{c['id']}`" in text for c in claims)
     assert "low > 0" in text and "high < E" in text                      # the verdict rule is written out
+    against = text.split("## Did training beat the frozen random network?")[1]
+    assert against.lstrip().startswith("**0 of 4 trained intervals")     # every synthetic row is 0.5 [0.4, 0.6]
+    assert "- probe-wide (1280 steps, val recon 0.5000): grasp " in against
     for fig in ("reconstruction", "language", "grasp", "refer", "control", "imitate", "intent"):
         assert (out / "figures" / f"{fig}.png").stat().st_size > 1000
 
@@ -215,3 +218,30 @@ def test_a_run_of_grasp_and_refer_alone_judges_only_their_claims_and_names_the_r
     assert "| v-cond | 1280 | 163840 |" in text                      # examples = steps x the given batch
     assert main(common) == 2                                            # all tasks asked for: control is missing
     assert main([*common, "--tasks", "grasp", "push"]) == 2             # not a task
+
+
+def _m(lo, hi):
+    return {"mean": (lo + hi) / 2, "ci95": [lo, hi], "n": 2}
+
+
+def test_against_random_counts_intervals_wholly_above_and_reads_the_probe():
+    from eval.claims.report import _against_random
+    rows = {"grasp": {"random": {"metrics": {"top1_pct": _m(0.18, 0.24)}},
+                      "v-cond": {"metrics": {"top1_pct": _m(0.25, 0.30)}},
+                      "r-mvp": {"metrics": {"top1_pct": _m(0.20, 0.26)}}}}     # overlaps: not above
+    probe = {"probe-short": {"metrics": {"steps": 128, "val/recon": 0.9}, "grasp": (None, None, _m(-0.05, 0.01)),
+                             "refer": (None, None, _m(-0.01, 0.02))},
+             "v-cond": {"metrics": {"steps": 1280, "val/recon": 0.6}, "grasp": (None, None, _m(-0.03, 0.02)),
+                        "refer": (None, None, _m(-0.02, 0.01))}}
+    text = "\n".join(_against_random(rows, ("v-cond", "r-mvp"), probe))
+    assert text.startswith("**1 of 2 trained intervals lie wholly above")
+    assert "v-cond 0.275 [0.250, 0.300] against the random network's 0.210 [0.180, 0.240]: above it." in text
+    assert "r-mvp 0.230 [0.200, 0.260] against the random network's 0.210 [0.180, 0.240]: not above it." in text
+    assert "At no probed setting (128 to 1280 steps, validation reconstruction 0.9000 down to 0.6000)" in text
+    probe["v-cond"]["refer"] = (None, None, _m(0.01, 0.05))
+    text = "\n".join(_against_random(rows, ("v-cond", "r-mvp"), probe))
+    assert "Trained beat its own initialisation at: v-cond on refer." in text and "At no probed" not in text
+    rows["grasp"]["r-mvp"]["metrics"]["top1_pct"] = _m(0.25, 0.27)
+    text = "\n".join(_against_random(rows, ("v-cond", "r-mvp"), probe))
+    assert text.startswith("**2 of 2") and "scaling probe" not in text      # nothing to explain
+    assert _against_random({}, ("v-cond",), probe) == []                     # grasp and refer did not run

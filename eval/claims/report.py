@@ -17,6 +17,7 @@ from .catalog import CLAIMS, Results
 
 MODELS = ("v-cond", "v-cond-nolang", "v-dual", "v-gen", "r-mvp", "r-r3m-vit", "r-m3ae")
 PROBES = ("probe-short", "v-cond", "probe-wide")
+PAIR = ("v-cond", "r-mvp")              # the paper's core comparison (paper l.304-306): judged against the random network
 SAME_INIT = {"probe-short": "v-cond"}   # same seed and shape: one initialisation, evaluated once
 CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r-mvp-cls")
 IMITATE = ("v-cond", "v-dual", "v-gen")
@@ -103,17 +104,63 @@ def _metric_table(task: str, rows: dict) -> list[str]:
     return lines
 
 
-def _probe_table(results: Results, probes: tuple[str, ...]) -> list[str]:
-    lines = ["| run | steps | val recon | grasp trained | grasp own init | grasp trained - init | refer trained "
-             "| refer own init | refer trained - init |", "|---" * 9 + "|"]
+def _probe_effects(results: Results, probes: tuple[str, ...]) -> dict[str, dict]:
+    """Per probe run: its metrics.json and, per task, (trained, own init, trained - init) on the headline."""
+    out = {}
     for p in probes:
-        m = json.loads((results.runs / p / "metrics.json").read_text())
-        cells = [p, str(m["steps"]), f"{m.get('val/recon', float('nan')):.4f}"]
+        out[p] = {"metrics": json.loads((results.runs / p / "metrics.json").read_text())}
         for task in ("grasp", "refer"):
             h = HEADLINE[task]
             t, i = results.row(task, p), results.row(task, init_of(results, p), "init")
-            cells += [_cell(t["metrics"][h]), _cell(i["metrics"][h]), _cell(effects.difference(t, i, h))]
+            out[p][task] = (t["metrics"][h], i["metrics"][h], effects.difference(t, i, h))
+    return out
+
+
+def _probe_table(probe: dict[str, dict]) -> list[str]:
+    lines = ["| run | steps | val recon | grasp trained | grasp own init | grasp trained - init | refer trained "
+             "| refer own init | refer trained - init |", "|---" * 9 + "|"]
+    for p, e in probe.items():
+        m = e["metrics"]
+        cells = [p, str(m["steps"]), f"{m.get('val/recon', float('nan')):.4f}"]
+        cells += [_cell(x) for task in ("grasp", "refer") for x in e[task]]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _against_random(rows: dict, models: tuple[str, ...], probe: dict[str, dict]) -> list[str]:
+    """Whether the trained `models` beat the frozen random network (their interval wholly above
+    its interval) on grasp and refer and, when any does not, what the scaling probe says."""
+    lines, above = [], []
+    for task in ("grasp", "refer"):
+        if task not in rows:
+            continue
+        h = HEADLINE[task]
+        r = rows[task]["random"]["metrics"][h]
+        for m in models:
+            t = rows[task][m]["metrics"][h]
+            above.append(t["ci95"][0] > r["ci95"][1])
+            lines.append(f"- {task} `{h}`: {m} {_cell(t)} against the random network's {_cell(r)}: "
+                         + ("above it." if above[-1] else "not above it."))
+    if not lines:
+        return []
+    lines = [f"**{sum(above)} of {len(above)} trained intervals lie wholly above the frozen random network's.**",
+             "", *lines]
+    if all(above) or not probe:
+        return lines
+    gains = [(p, task) for p, e in probe.items() for task in ("grasp", "refer") if e[task][2]["ci95"][0] > 0]
+    recon = [e["metrics"].get("val/recon") for e in probe.values()]
+    steps = [e["metrics"]["steps"] for e in probe.values()]
+    lines += ["", "What the scaling probe says (V-Cond, trained minus its own initialisation):", ""]
+    lines += [f"- {p} ({e['metrics']['steps']} steps, val recon {e['metrics'].get('val/recon', float('nan')):.4f}): "
+              f"grasp {_cell(e['grasp'][2])}, refer {_cell(e['refer'][2])}" for p, e in probe.items()]
+    if gains:
+        lines += ["", "Trained beat its own initialisation at: " + ", ".join(f"{p} on {t}" for p, t in gains) + "."]
+    else:
+        lines += ["", f"At no probed setting ({min(steps)} to {max(steps)} steps, validation reconstruction "
+                  f"{max(recon):.4f} down to {min(recon):.4f}) did the trained features beat their own "
+                  "initialisation on grasp or refer (no interval wholly above zero): within this budget a "
+                  "lower pretraining loss did not transfer to either task, so the acceptance pair could not "
+                  "rise above the random network here."]
     return lines
 
 
@@ -221,8 +268,12 @@ def markdown(claims: list[dict], results: Results, rows: dict, header: str, inte
                   f"{', '.join(t for t in TASKS if t not in rows)} evaluation)."]
     lines += ["", "## Pretraining (final validation losses)", "", *_pretrain_table(results, batch), "",
               "![reconstruction](figures/reconstruction.png)", "", "![language](figures/language.png)", ""]
-    if probes:
-        lines += ["## Scaling probe (V-Cond)", "", *_probe_table(results, probes), ""]
+    probe = _probe_effects(results, probes) if probes else {}
+    if probe:
+        lines += ["## Scaling probe (V-Cond)", "", *_probe_table(probe), ""]
+    against = _against_random(rows, PAIR, probe)
+    if against:
+        lines += ["## Did training beat the frozen random network?", "", *against, ""]
     for task in ("grasp", "refer"):
         if task in rows:
             lines += [f"## {task}: trained vs own initialisation and the frozen random network", "",
