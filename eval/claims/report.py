@@ -159,8 +159,8 @@ def _against_random(rows: dict, models: tuple[str, ...], probe: dict[str, dict])
         lines += ["", f"At no probed setting ({min(steps)} to {max(steps)} steps, validation reconstruction "
                   f"{max(recon):.4f} down to {min(recon):.4f}) did the trained features beat their own "
                   "initialisation on grasp or refer (no interval wholly above zero): within this budget a "
-                  "lower pretraining loss did not transfer to either task, so the acceptance pair could not "
-                  "rise above the random network here."]
+                  f"lower pretraining loss did not transfer to either task, so {' and '.join(models)} could "
+                  "not rise above the random network here."]
     return lines
 
 
