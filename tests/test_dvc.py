@@ -144,10 +144,17 @@ def test_repro_twice_and_switch_dataset(project):
     # a real download is a params change: point data.root at another Sth-Sth folder
     make_dataset(work / "other", n_train=4, n_val=1, n_test=0)
     set_params(work, data__root="other")
-    out = sh(work, *dvc, "repro").stdout
+    out = sh(work, *dvc, "repro", "evaluate@v-gen-grasp", "pretrain@r-r3m-vit").stdout   # what they need, not all
     assert "Running stage 'ingest'" in out and "Running stage 'sample'" not in out
     assert "Running stage 'pretrain@v-gen'" in out and "Running stage 'evaluate@v-gen-grasp'" in out
     assert "Running stage 'baseline-grasp@oracle'" not in out
+    stale = "\n" + sh(work, *dvc, "status").stdout    # the new weights reach every stage that reads them ...
+    for stage in ("evaluate@v-gen-refer", "evaluate@r-r3m-vit-grasp", "evaluate-released@r-r3m-vit-refer",
+                  "intent", "control@v-gen", "imitate@v-gen", "imitate-blind", "report"):
+        assert f"\n{stage}:" in stale, f"{stage} is not stale after switching datasets:{stale}"
+    for stage in ("sample", "ingest", "pretrain@v-gen", "evaluate@v-gen-grasp", "proxy-grasp",
+                  "baseline-grasp@oracle", "control-baseline@oracle", "calibrate@grasp"):
+        assert f"\n{stage}:" not in stale, f"{stage} is stale:{stale}"   # ... and none that does not
     listed = sh(work, sys.executable, "-m", "pipeline", "sql", "--manifests", "manifests", "--format", "csv",
                 "SELECT count(*) AS n FROM clips").stdout
     assert listed.split() == ["n", "5"]
