@@ -138,6 +138,19 @@ def test_cli_writes_metrics_and_loads_checkpoints(datasets, tmp_path):
                       *common]) == 2
 
 
+@pytest.mark.parametrize("task", ["grasp", "refer"])
+def test_head_seeds_write_the_same_bytes_on_any_worker_count(task, datasets, tmp_path):
+    """Seeds trained in worker processes (eval/seeds.py, the DVC stages' --workers) and in this one."""
+    root = dict(zip(("grasp", "refer"), datasets))[task]
+    common = ["--model", "random", "--data", str(root), "--cache", str(tmp_path / "cache"), "--seeds", "2",
+              "--epochs", "1", "--batch-size", "4", *(["--folds", "2", "--n-val", "2"] if task == "grasp" else [])]
+    for workers in ("1", "2"):
+        assert eval_main([task, *common, "--workers", workers, "--out", str(tmp_path / workers)]) == 0
+    for name in ("metrics.json", "details.json", "items.json"):
+        assert (tmp_path / "1" / name).read_bytes() == (tmp_path / "2" / name).read_bytes(), name
+    assert len(json.loads((tmp_path / "2" / "details.json").read_text())["seeds"]) == 2
+
+
 def test_grid_extractor_pools_the_patch_grid():
     from models import Encoded, GridExtractor
     tokens = torch.arange(1 + 16 + 3, dtype=torch.float32).view(1, 20, 1).expand(1, 20, 4)   # CLS, 4x4, 3 words
