@@ -2,6 +2,7 @@
 
     python benchmarks/gpu_step.py                                   # one GPU: paper sizes, bf16-mixed
     python benchmarks/gpu_step.py --device cpu --size tiny          # the CPU smoke run CI makes
+    python benchmarks/gpu_step.py --reference .venv-ref             # and the authors' models beside ours
 
 A step is what training does: forward, backward and an AdamW step, under bf16 autocast (`--precision
 bf16-mixed`, the paper recipes') with TF32 for what stays fp32, the transformer blocks compiled
@@ -12,16 +13,27 @@ nothing is read from disk or the network. FLOPs are counted once per model (trai
 peak is Lightning's table for the device; there is none for a CPU, so no MFU there.
 
 `--batch` is the per-device batch (the paper's: 1024 over 8 GPUs = 128); a model that runs out of
-memory is retried at half the batch, and the batch that ran is reported. `--profile` adds each model's top CUDA kernels by time. Prints one JSON object.
+memory is retried at half the batch, and the batch that ran is reported. `--profile` adds each model's top CUDA kernels by time.
+
+`--reference VENV` times the authors' code (voltron-robotics==1.1.0 in VENV, as
+tests/reference/setup_ref_env.sh makes it) for the five presets it has, at the paper size, the batch
+ours ran, the same precision and an AdamW step, through benchmarks/reference_step_time.py: its models
+run their frozen DistilBERT every step (they have no feature cache) on real tokenised captions, and
+its FLOPs are counted the same way. Each such row gains "reference" and "over_reference" (our
+examples/s over its). A reference that fails is an "error" in its rows, not a failed run. Prints one
+JSON object.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
 import json
+import os
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +52,7 @@ from train.throughput import step_flops, tokens  # noqa: E402
 CAPTION = 20
 FRAMES = {"single": 1, "pair": 2, "quintet": 5}
 LM_DIM = 768                       # DistilBERT, the paper recipes' LM
+REFERENCE_MODELS = ("v-cond", "v-dual", "v-gen", "r-mvp", "r-r3m-vit")        # the presets voltron-robotics has
 DISTILBERT = {"model_type": "distilbert"}
 
 
@@ -68,6 +81,25 @@ def synthetic_batch(net, batch: int, device: torch.device, seed: int = 0) -> dic
     if needs.alpha > 0:
         out["generate"] = torch.rand(batch, device=device, generator=g) < needs.alpha
     return out
+
+
+@contextlib.contextmanager
+def cpu_attention_counted():
+    """PyTorch's FLOP counter has formulas for the CUDA attention kernels but none for the CPU one SDPA
+    runs on a CPU, so a CPU count would leave attention out: lend it the CUDA kernels' formulas while
+    counting (a FlopCounterMode made inside this block sees them). Like the CUDA count, it includes the
+    backward's recomputation of the scores (one QK^T matmul more than explicit attention)."""
+    from torch.utils import flop_counter as fc
+    aten = torch.ops.aten
+    lent = {aten._scaled_dot_product_flash_attention_for_cpu: aten._scaled_dot_product_flash_attention,
+            aten._scaled_dot_product_flash_attention_for_cpu_backward: aten._scaled_dot_product_flash_attention_backward}
+    added = [op for op in lent if op not in fc.flop_registry]
+    fc.flop_registry.update({op: fc.flop_registry[lent[op]] for op in added})
+    try:
+        yield
+    finally:
+        for op in added:
+            fc.flop_registry.pop(op, None)
 
 
 def peak_memory_gb(device: torch.device) -> float:
@@ -125,7 +157,8 @@ def run_model(name: str, a, device: torch.device) -> dict:
             if a.compile:
                 models.compile_blocks(net)
             batch = synthetic_batch(net, batch_size, device)
-            flops = step_flops(net, batch)
+            with cpu_attention_counted():
+                flops = step_flops(net, batch)
             if device.type == "cuda":
                 torch.cuda.reset_peak_memory_stats(device)
             times, kernels = time_steps(net, batch, device, a.precision, a.warmup, a.steps, a.profile)
@@ -148,6 +181,44 @@ def run_model(name: str, a, device: torch.device) -> dict:
     return row
 
 
+def reference_vocab() -> str | None:
+    """BERT's uncased vocabulary (the packaged LM's), from which the reference's DistilBERT is built."""
+    try:
+        from pipeline.language_files import bundled_dir
+        return str(bundled_dir() / "vocab.txt")
+    except ImportError:
+        return None
+
+
+def reference_rows(venv: Path, rows: dict, a, device: torch.device, peak: float | None) -> dict:
+    """The authors' models at the batch each of ours ran (one reference process per batch size)."""
+    groups: dict[int, list[str]] = {}
+    for name, row in rows.items():
+        if name in REFERENCE_MODELS and "batch" in row:
+            groups.setdefault(row["batch"], []).append(name)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        lm = ["--lm-dir", str(a.reference_lm)] if a.reference_lm else ["--lm-dir", f"{tmp}/lm", "--vocab", str(reference_vocab())]
+        for batch, names in groups.items():
+            cmd = [str(venv / "bin/python"), str(REPO / "benchmarks/reference_step_time.py"), "--device", str(device),
+                   "--models", ",".join(names), "--batch", str(batch), "--steps", str(a.steps), "--warmup", str(a.warmup),
+                   "--precision", "bf16" if a.precision == "bf16-mixed" else "fp32", "--adamw", "--count-flops",
+                   "--threads", str(torch.get_num_threads()), *lm]
+            p = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"})
+            if p.returncode != 0:
+                last = (p.stderr.strip().splitlines() or [f"exit status {p.returncode}"])[-1]
+                out.update({n: {"error": f"reference: {last[:300]}"} for n in names})
+                continue
+            for name, r in json.loads(p.stdout).items():
+                sec = r["median_s"]
+                out[name] = {"step_s": sec, "examples_per_s": round(batch / sec, 2),
+                             "tflops_per_s": round(r["flops"] / sec / 1e12, 4),
+                             "gflop_per_example": round(r["flops"] / batch / 1e9, 3),
+                             "mfu": None if peak is None else round(r["flops"] / sec / peak, 4),
+                             "peak_memory_gb": r.get("peak_memory_gb")}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cuda", help="cuda, cuda:N or cpu (default: cuda)")
@@ -162,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=None, help="untimed steps first (default: 5 on a GPU, 1 on a CPU)")
     ap.add_argument("--steps", type=int, default=None, help="timed steps (default: 20 on a GPU, 2 on a CPU)")
     ap.add_argument("--profile", action="store_true", help="add each model's top CUDA kernels")
+    ap.add_argument("--reference", type=Path, help="a venv with voltron-robotics==1.1.0: time its models too")
+    ap.add_argument("--reference-lm", type=Path,
+                    help="a saved DistilBERT folder for the reference (default: built from the packaged vocabulary)")
     a = ap.parse_args(argv)
     names = [n for n in a.models.split(",") if n]
     unknown = [n for n in names if n not in PRESETS]
@@ -176,6 +250,19 @@ def main(argv: list[str] | None = None) -> int:
     if device.type == "cuda" and not torch.cuda.is_available():
         print(f"error: --device {a.device}: no CUDA device here (use --device cpu --size tiny)", file=sys.stderr)
         return 2
+    if a.reference is not None:
+        if not (a.reference / "bin/python").is_file():
+            print(f"error: --reference {a.reference}: no bin/python there (make it with "
+                  f"bash tests/reference/setup_ref_env.sh {a.reference})", file=sys.stderr)
+            return 2
+        if a.size != "paper":
+            print(f"error: --reference {a.reference}: the reference has only the paper size (use --size paper)",
+                  file=sys.stderr)
+            return 2
+        if a.reference_lm is None and reference_vocab() is None:
+            print(f"error: --reference {a.reference}: no packaged vocabulary here to build its DistilBERT "
+                  f"(pass --reference-lm DIR)", file=sys.stderr)
+            return 2
     gpu = device.type == "cuda"
     a.batch = a.batch or (128 if gpu else 4)
     a.compile = gpu if a.compile is None else a.compile
@@ -189,6 +276,14 @@ def main(argv: list[str] | None = None) -> int:
         row = run_model(name, a, device)
         out["models"][name] = row
         print(f"{name}: {json.dumps(row)}", file=sys.stderr, flush=True)
+    if a.reference is not None:
+        peak = get_available_flops(device, torch.bfloat16 if a.precision == "bf16-mixed" else torch.float32)
+        for name, ref in reference_rows(a.reference, out["models"], a, device, peak).items():
+            row = out["models"][name]
+            row["reference"] = ref
+            if "examples_per_s" in ref:
+                row["over_reference"] = round(row["examples_per_s"] / ref["examples_per_s"], 3)
+            print(f"{name} reference: {json.dumps(ref)}", file=sys.stderr, flush=True)
     print(json.dumps(out, indent=1))
     return 0
 

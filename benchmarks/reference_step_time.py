@@ -4,11 +4,15 @@ Runs INSIDE the reference venv (tests/reference/setup_ref_env.sh), with libgomp 
 
     OMP_WAIT_POLICY=PASSIVE .venv-ref/bin/python benchmarks/reference_step_time.py \\
         [--models v-cond,v-gen,r-mvp,r-r3m-vit] [--steps 3] [--warmup 1] [--save-inputs inputs.npz] [--out times.json]
+        [--device cuda --precision bf16 --adamw --count-flops]      # what benchmarks/gpu_step.py --reference runs
 
 What is timed: ``torch.manual_seed(mask_seed)`` (outside the clock), then ``loss = model(...)[0]; loss.backward()``
 (inside the clock), then ``zero_grad(set_to_none=True)`` (outside). Models in ``train()`` mode (the frozen
-DistilBERT is forced to eval by the reference itself), fp32 (``--precision bf16``: the forward under CPU bf16 autocast), ``torch.set_num_threads(--threads)`` (2), no optimizer
-step. ViT-S at full depth by default: encoder 12 x 384 / 6 heads, decoder 6 x 192 / 6 heads (R3M: 12 x 384,
+DistilBERT is forced to eval by the reference itself), fp32 (``--precision bf16``: the forward under bf16 autocast
+on ``--device``), ``torch.set_num_threads(--threads)`` (2), no optimizer step (``--adamw``: an AdamW step, lr 1e-4,
+betas (0.9, 0.95), inside the clock, as benchmarks/gpu_step.py times ours). On CUDA the clock waits for the device.
+``--count-flops`` adds the FLOPs of one forward + backward (``torch.utils.flop_counter``, the count
+train/throughput.py makes of ours) and, on CUDA, the peak memory allocated. ViT-S at full depth by default: encoder 12 x 384 / 6 heads, decoder 6 x 192 / 6 heads (R3M: 12 x 384,
 5 frames per example); random init after ``torch.manual_seed(1)``; language model = a local DistilBERT folder
 (real shapes and uncased vocab, random weights; built at --lm-dir if missing, from --vocab).
 
@@ -157,20 +161,43 @@ def forward_fn(model_id: str, model, x: dict):
     raise ValueError(model_id)
 
 
-def time_model(model_id: str, model, x: dict, steps: int, warmup: int, precision: str = "fp32") -> dict:
+def count_flops(model_id: str, model, x: dict) -> int:
+    """FLOPs of one forward + backward (gradients cleared after)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    torch.manual_seed(int(x["mask_seed"]))
+    with FlopCounterMode(display=False) as counter:          # its attention is explicit matmuls: all counted
+        forward_fn(model_id, model, x)().float().backward()
+    model.zero_grad(set_to_none=True)
+    return int(counter.get_total_flops())
+
+
+def time_model(model_id: str, model, x: dict, steps: int, warmup: int, precision: str = "fp32",
+               adamw: bool = False) -> dict:
     model.train()
     inner = forward_fn(model_id, model, x)
+    device = x["img"].device
+    opt = (torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4, betas=(0.9, 0.95),
+                             eps=1e-8) if adamw else None)
 
     def fwd():
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
             return inner().float()
+
+    def sync():
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
     mask_seed = int(x["mask_seed"])
     times, losses = [], []
     for _ in range(warmup + steps):
         torch.manual_seed(mask_seed)
+        sync()
         t = time.perf_counter()
         loss = fwd()
         loss.backward()
+        if opt is not None:
+            opt.step()
+        sync()
         times.append(time.perf_counter() - t)
         losses.append(float(loss.detach()))
         model.zero_grad(set_to_none=True)
@@ -194,7 +221,10 @@ def main(argv=None) -> int:
     ap.add_argument("--decoder-depth", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--precision", choices=["fp32", "bf16"], default="fp32",
-                    help="bf16: the forward under CPU bf16 autocast (backward follows it)")
+                    help="bf16: the forward under bf16 autocast on --device (backward follows it)")
+    ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    ap.add_argument("--adamw", action="store_true", help="time an AdamW step with forward and backward")
+    ap.add_argument("--count-flops", action="store_true", help="add one step's FLOPs (and CUDA peak memory)")
     ap.add_argument("--lm-dir", type=Path, default=Path("/tmp/voltron-ref-distilbert"),
                     help="local DistilBERT folder (built here from --vocab if missing)")
     ap.add_argument("--vocab", default=rm.default_vocab(), help="uncased BERT vocab.txt, to build --lm-dir")
@@ -207,6 +237,9 @@ def main(argv=None) -> int:
         ap.error(f"unknown models {bad}")
 
     torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    if device.type == "cuda":
+        torch.set_float32_matmul_precision("high")                    # TF32, as benchmarks/gpu_step.py
     lm_dir = ensure_lm(args.lm_dir.resolve(), args.vocab)
     x = make_inputs(args.batch, args.seed, lm_dir)
     if args.save_inputs:
@@ -217,20 +250,29 @@ def main(argv=None) -> int:
         )
         print(f"inputs saved to {args.save_inputs}", file=sys.stderr)
 
+    x = {k: v.to(device) if torch.is_tensor(v) else v for k, v in x.items()}
     print(
-        json.dumps({"torch": torch.__version__, "threads": torch.get_num_threads(), "batch": args.batch,
+        json.dumps({"torch": torch.__version__, "device": str(device), "threads": torch.get_num_threads(), "batch": args.batch,
                     "depth": args.depth, "decoder_depth": args.decoder_depth,
                     "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY")}),
         file=sys.stderr,
     )
     results = {}
     for model_id in models:
-        model = build(model_id, lm_dir, args.lm_dir.parent / "hf-cache", args.depth, args.decoder_depth)
+        model = build(model_id, lm_dir, args.lm_dir.parent / "hf-cache", args.depth, args.decoder_depth).to(device)
         n_params = sum(p.numel() for n, p in model.named_parameters() if not n.startswith("lm."))
-        before = gemm_gflops()
-        r = time_model(model_id, model, x, args.steps, args.warmup, args.precision)
-        r["gemm_gflops"] = [before, gemm_gflops()]
+        flops = count_flops(model_id, model, x) if args.count_flops else None
+        if device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(device)
+        before = gemm_gflops() if device.type == "cpu" else None
+        r = time_model(model_id, model, x, args.steps, args.warmup, args.precision, args.adamw)
+        if device.type == "cpu":
+            r["gemm_gflops"] = [before, gemm_gflops()]
         r["params"] = n_params
+        if flops is not None:
+            r["flops"] = flops
+            if device.type == "cuda":
+                r["peak_memory_gb"] = round(torch.cuda.max_memory_allocated(device) / 2**30, 3)
         results[model_id] = r
         print(f"{model_id}: {r}", file=sys.stderr, flush=True)
         del model
