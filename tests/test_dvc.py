@@ -85,7 +85,12 @@ def test_repro_twice_and_switch_dataset(project):
     stages = work / "dvc.yaml"           # 2 intent episodes a task, not the profile's 8: rendering them was a third of the test
     text = stages.read_text()
     assert text.count("--out results/eval/intent") == 1
-    stages.write_text(text.replace("--out results/eval/intent", "--episodes 2 --out results/eval/intent"))
+    text = text.replace("--out results/eval/intent", "--episodes 2 --out results/eval/intent")
+    # the 2 head seeds of each grasp/refer stage in-process: a worker pool's start-up costs more than tiny seeds
+    # (the same bytes on any worker count: test_eval_harness); data and proxy stages keep 2 workers
+    heads = "--workers ${workers} --cache ${evaluate.cache}"
+    assert text.count(heads) == 4
+    stages.write_text(text.replace(heads, "--workers 1 --cache ${evaluate.cache}"))
     commit(work, "code")
     dvc = (sys.executable, "-m", "dvc")
     clone = work.parent / "elsewhere" / "clone"      # a fresh clone at another path runs beside this one
