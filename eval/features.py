@@ -24,7 +24,7 @@ from pipeline.progress import progress
 from safetensors.torch import load_file, save_file
 
 from models import Encoded
-from pipeline.io import atomic_output
+from pipeline.io import atomic_output, write_json
 
 from .featurizer import LanguagePathway
 
@@ -142,9 +142,8 @@ def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tu
     tensors = {"tokens": table.tokens, "mask": table.mask.to(torch.uint8), "index": table.index}
     if table.text is not None:
         tensors.update(text=table.text, text_mask=table.text_mask.to(torch.uint8))
-    with atomic_output(path.with_suffix(".json")) as tmp:
-        tmp.write_text(json.dumps({"task": task, "featurizer": featurizer.identity, "data": data_digest,
-                                   "preprocessing": preprocessing, "n_cls": n_cls, "grid": grid}, indent=1, sort_keys=True))
+    write_json(path.with_suffix(".json"), {"task": task, "featurizer": featurizer.identity, "data": data_digest,
+                                           "preprocessing": preprocessing, "n_cls": n_cls, "grid": grid})
     with atomic_output(path) as tmp:
         save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp))
     return table, path, False

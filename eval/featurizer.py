@@ -159,10 +159,10 @@ class ModuleFeaturizer:
 
 class LanguagePathway:
     """Frozen text tokens for backbones without language: the bundled all-MiniLM-L6-v2 (384-d) by
-    default, or any `models.language` source (e.g. "distilbert" when it is in the local HF cache)."""
+    default, or any `pipeline.language` source (e.g. "distilbert" when it is in the local HF cache)."""
 
     def __init__(self, source: str = "minilm", max_length: int = 20, config: dict | None = None):
-        from models.language import FrozenLanguageModel, load_tokenizer
+        from pipeline.language import FrozenLanguageModel, load_tokenizer
         self.source, self.max_length = source, max_length
         self.lm = FrozenLanguageModel(source, config)
         self.tokenizer = load_tokenizer(source)

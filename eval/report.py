@@ -20,7 +20,7 @@ import numpy as np
 from . import stats
 from pipeline.io import atomic_output, write_bytes
 
-from .results import write_json
+from pipeline.io import write_json
 
 TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
          "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"]),

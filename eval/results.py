@@ -9,10 +9,9 @@ out of directory hashes too): a rerun with the same inputs rewrites `metrics.jso
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from pipeline.io import atomic_output
+from pipeline.io import write_json
 
 TIMINGS = "timings.json"
 
@@ -41,13 +40,6 @@ def split_run_info(value):
     return value, None
 
 
-def write_json(path: Path, payload, allow_nan: bool = True, compact: bool = False) -> None:
-    text = (json.dumps(payload, sort_keys=True, allow_nan=allow_nan, separators=(",", ":")) if compact
-            else json.dumps(payload, indent=1, sort_keys=True, allow_nan=allow_nan))
-    with atomic_output(path) as tmp:
-        tmp.write_text(text + "\n")
-
-
 def write_results(out: Path, details: dict, metrics: dict, allow_nan: bool = True,
                   extra: dict[str, dict] | None = None) -> dict:
     """Write details.json, metrics.json (and `extra` files, compact) under `out`; return the metrics.
@@ -56,8 +48,8 @@ def write_results(out: Path, details: dict, metrics: dict, allow_nan: bool = Tru
     details, info = split_run_info(details)
     metrics, minfo = split_run_info(metrics)
     for name, payload in (("details.json", details), ("metrics.json", metrics)):
-        write_json(out / name, payload, allow_nan)
+        write_json(out / name, payload, allow_nan=allow_nan)
     for name, payload in (extra or {}).items():
-        write_json(out / name, payload, allow_nan, compact=True)
+        write_json(out / name, payload, allow_nan=allow_nan, compact=True)
     write_json(out / TIMINGS, {"details": info or {}, "metrics": minfo or {}})
     return metrics

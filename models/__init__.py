@@ -17,7 +17,8 @@ from .blocks import compile_blocks
 from .config import SIZES, ModelConfig, preset
 from .extractors import CLSExtractor, GridExtractor, MAPExtractor, MeanExtractor, make_extractor
 from .features import Encoded
-from .hub import available_models, build, cache_dir, load, make_preprocess, save
+from .networks import build
+from .hub import available_models, cache_dir, load, make_preprocess, save
 
 __all__ = ["instantiate_extractor", "read_image", "compile_blocks", "SIZES", "ModelConfig", "preset", "CLSExtractor", "GridExtractor", "MAPExtractor", "MeanExtractor", "make_extractor",
            "Encoded", "available_models", "build", "cache_dir", "load", "make_preprocess", "save"]

@@ -3,7 +3,7 @@
 `model(images, language=None, mode=...)` returns the token tensor their `get_representations` does:
 V-Cond / V-Dual / V-Gen / R-M3AE `multimodal` -> patches then language tokens, `visual` -> the patch rows;
 R-MVP `patch` (or `visual`) -> patch rows, `cls` -> the CLS row; R-R3M -> [B, 1, D], its tokens
-mean-pooled (reference notes 2.3). `model(batch_dict)` is still the training forward.
+mean-pooled (their `VR3M` / `VRN3M` return that). `model(batch_dict)` is still the training forward.
 `instantiate_extractor(backbone, n_latents=1)` is their zero-argument factory of a MAP head (twice the
 backbone's heads, as theirs) that maps those tokens to [B, D] (one latent) or [B, n, D].
 """

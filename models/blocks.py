@@ -7,7 +7,8 @@ Masks. `attention_mask(keep, ...)` builds what every block takes from a [B, N] b
 by default a real key-padding mask (no query attends to a padded key). With `reference_compat` it
 builds the authors' mask instead, which blanks the *query rows* of padded positions (their softmax
 becomes uniform over all keys) while valid queries still attend to padded keys -- needed to
-reproduce the released weights' features (reference notes section 1.1). `Attention` applies that
+reproduce the released weights' features (the authors' `voltron/models/util/transformer.py` reshapes a
+[B, N] mask to [B, 1, N, 1]). `Attention` applies that
 one by zeroing the blanked queries, not through SDPA: see `Attention.forward`.
 """
 from __future__ import annotations

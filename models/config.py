@@ -4,7 +4,7 @@ from __future__ import annotations
 import typing
 from dataclasses import asdict, dataclass, field, fields, make_dataclass, replace
 
-SIZES = {   # encoder depth/width/heads, decoder depth/width/heads (reference notes section 1.3)
+SIZES = {   # encoder depth/width/heads, decoder depth/width/heads (small, base: voltron/conf/models.py)
     "tiny": dict(depth=2, width=64, heads=2, decoder_depth=1, decoder_width=32, decoder_heads=2),
     "small": dict(depth=12, width=384, heads=6, decoder_depth=6, decoder_width=192, decoder_heads=6),
     "base": dict(depth=12, width=768, heads=12, decoder_depth=8, decoder_width=512, decoder_heads=16),

@@ -22,8 +22,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 from safetensors.torch import load_file, save_file
 
-from pipeline.io import atomic_output, sha256_file, write_bytes
+from pipeline.io import atomic_output, sha256_file, write_json
 
+from .networks import build
 from .config import ModelConfig
 
 FORMAT = "voltron-repro/1"
@@ -43,23 +44,6 @@ def cache_dir(override: str | os.PathLike | None = None) -> Path:
     return Path(os.environ.get("VOLTRON_CACHE", Path.home() / ".cache" / "voltron-repro"))
 
 
-def build(cfg: ModelConfig) -> nn.Module:
-    """The network for `cfg.arch`, randomly initialised."""
-    if cfg.arch == "voltron":
-        from .voltron import Voltron
-        return Voltron(cfg)
-    if cfg.arch == "mvp":
-        from .mvp import MVP
-        return MVP(cfg)
-    if cfg.arch in ("r3m-vit", "r3m-rn50"):
-        from .r3m import R3M
-        return R3M(cfg)
-    if cfg.arch == "m3ae":
-        from .m3ae import M3AE
-        return M3AE(cfg)
-    raise ValueError(f"unknown arch {cfg.arch!r}")
-
-
 def save(model: nn.Module, folder: str | os.PathLike) -> Path:
     """Write `folder/model.safetensors` and `folder/config.json` (atomically, weights first)."""
     folder = Path(folder)
@@ -71,7 +55,7 @@ def save(model: nn.Module, folder: str | os.PathLike) -> Path:
         save_file(state, str(tmp), metadata={"format": FORMAT})
     meta = {"format": FORMAT, "config": model.cfg.to_dict(), "weights_sha256": sha256_file(folder / "model.safetensors"),
             "language_weights_included": not skip_lm}
-    write_bytes(folder / "config.json", (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
+    write_json(folder / "config.json", meta, indent=2)
     return folder
 
 

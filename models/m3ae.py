@@ -1,10 +1,10 @@
 """R-M3AE: the paper's data-equivalent reproduction of M3AE (Geng et al., 2022, "Multimodal Masked
 Autoencoders Learn Transferable Representations") in the Voltron model family.
 
-The reference repository has no M3AE code (reference notes, provenance); this module follows M3AE's
+The reference repository has no M3AE code (only V-Gen's comments cite M3AE); this module follows M3AE's
 public JAX implementation (young-geng/m3ae_public, `m3ae/model.py`, `m3ae/m3ae_main.py`, README)
-for the objective and V-Cond (reference notes section 1.4) for everything else, so that a comparison
-with V-Cond / V-Gen isolates the objective, not the architecture.
+for the objective and V-Cond (models/voltron.py, after the authors' `VCond`) for everything else, so
+that a comparison with V-Cond / V-Gen isolates the objective, not the architecture.
 
 Objective (M3AE). One shared transformer encoder over the *visible* image patches and the *visible*
 caption tokens; a shallow decoder over all positions of both modalities (mask tokens re-inserted)
@@ -81,7 +81,7 @@ from models.api import AuthorsCall
 from models.blocks import Block, RMSNorm, attention_mask, reference_init
 from models.config import ModelConfig
 from models.features import Encoded, frames_of
-from models.language import CLS_ID, SEP_ID, load_tokenizer, null_language
+from pipeline.language import CLS_ID, SEP_ID, load_tokenizer, null_language
 from models.patches import (PatchEmbed, gather_tokens, masked_mse, normalized_targets, random_masking,
                             sincos_1d, sincos_2d)
 

@@ -1,7 +1,8 @@
 """R-MVP: the single-frame masked autoencoder of MVP (Xiao et al. 2022) on the same frames, no language.
 
 Standard ViT blocks (LayerNorm, GELU, no LayerScale) and a CLS token, as the reference's `VMVP`
-(reference notes section 1.7). The same normalised-pixel MSE on masked patches as V-Cond.
+(voltron-robotics' `voltron/models/reproductions/vmvp.py`). The same normalised-pixel MSE on masked
+patches as V-Cond.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """R-R3M: R3M's objectives (time contrast + language-conditioned progress reward) on Sth-Sth quintets,
 with a ViT-S ("r3m-vit", the reference's `VR3M`) or a ResNet-50 ("r3m-rn50", `VRN3M`) encoder
-(reference notes sections 1.8, 1.10, 2.3, 3).
+(voltron-robotics 1.1.0's `voltron/models/reproductions/vr3m.py` and `vrn3m.py`).
 
 Inputs are pixel values in 0-255 as floats, *not* normalised (the R3M models' preprocessing).
 A frame's representation is the mean of its encoder tokens (ViT: 196 patch tokens after the final
@@ -26,7 +26,7 @@ from .api import AuthorsCall
 from .blocks import Block, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
-from .language import FrozenLanguageModel, load_tokenizer
+from pipeline.language import FrozenLanguageModel, load_tokenizer
 from .patches import PatchEmbed, sincos_2d
 from .resnet import resnet50
 

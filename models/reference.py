@@ -1,8 +1,8 @@
 """Loading the authors' released checkpoints (`voltron-robotics`) into this project's models.
 
 A released model is `<id>-config.json` (the reference class's constructor arguments) and `<id>.pt`, a
-torch-saved list `[state_dict, optimizer_state]` (reference notes section 2.2) with the key layout of
-section 2.5. The checkpoint carries its DistilBERT weights (`lm.*`), so the language model is built
+torch-saved list `[state_dict, optimizer_state]` (as the authors' trainer saved it and their `load()`
+unpacks it) whose keys are the reference classes' own `state_dict` names. The checkpoint carries its DistilBERT weights (`lm.*`), so the language model is built
 from DistilBERT's configuration (no download) and filled from the file; the tokenizer is the packaged
 uncased WordPiece vocabulary, which is DistilBERT's. Loaded with `weights_only=True`.
 """
@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
+from .networks import build
 from .config import SIZES, ModelConfig
 
 DISTILBERT = {"model_type": "distilbert"}     # DistilBertConfig() defaults = distilbert-base-uncased shapes
@@ -91,7 +92,6 @@ def _files(path: Path) -> tuple[Path, Path]:
 
 
 def load_reference(path: str | Path, reference_compat: bool = True) -> nn.Module:
-    from .hub import build
     ckpt, config = _files(Path(path))
     obj = torch.load(ckpt, map_location="cpu", weights_only=True)
     state = obj[0] if isinstance(obj, (list, tuple)) else obj

@@ -11,7 +11,8 @@ caption, predicted word by word under a prefix mask (patches see patches; word t
 words <= t), while the encoder gets the <NULL> caption for those generation examples.
 
 `reference_compat=True` reproduces the authors' numerics (query-row padding masks, the LM loss over
-the [SEP] -> [PAD] step); the default fixes both (reference notes section 6: items 1 and 7). Same
+the [SEP] -> [PAD] step); the default fixes both (key-padding masks; no loss on the step after
+[SEP]). Same
 losses for less work: training drops caption columns no example uses (default mode: padding is
 inert there) and decodes words only for the examples that generate (`Block`'s two-stream prefix LM).
 """
@@ -25,7 +26,7 @@ from .api import AuthorsCall
 from .blocks import Block, RMSNorm, attention_mask, reference_init
 from .config import ModelConfig
 from .features import Encoded, frames_of
-from .language import FrozenLanguageModel, load_tokenizer, null_language
+from pipeline.language import FrozenLanguageModel, load_tokenizer, null_language
 from .patches import PatchEmbed, gather_tokens, masked_mse, normalized_targets, random_masking, sincos_2d
 
 
@@ -70,7 +71,7 @@ class Voltron(AuthorsCall, nn.Module):
                     reference_init(m)
         self._tokenizer = None
 
-    # --- initialisation (reference notes section 1.1) -------------------------------------------------
+    # --- initialisation (the reference's: Xavier-uniform Linear weights, tokens N(0, 0.02²)) ----------
     def _init_weights(self) -> None:
         self.apply(reference_init)
         for p in (self.img_token, self.mask_token, getattr(self, "lang_token", None)):

@@ -11,10 +11,11 @@ so a killed run resumes and ends byte-identical to an uninterrupted one. The mer
 the sidecars in shard order into `frames.parquet` and `decode-rejects.parquet`.
 
 `preprocess` picks the frame rule (pipeline/frames.py): `v2`, the default, or `v1`, the authors' rule the
-released checkpoints were trained on (reference notes section 4.3), where `resolution` is the
-crop size (224 for those checkpoints). A v1 run records itself in each clip's JSON (with its crop) and in
-the schema metadata of the sidecars and `frames.parquet` under `decode`; v2 output carries no such record,
-so it stays byte-identical to the output from before the option existed (`preprocess_of` reads either).
+released checkpoints were trained on (voltron-robotics' `voltron/preprocessing/v1`: every frame squashed
+to a 246 x 246 square, then one random 224 crop per clip), where `resolution` is the crop size (224 for
+those checkpoints). A v1 run records itself in each clip's JSON (with its crop) and in the schema metadata
+of the sidecars and `frames.parquet` under `decode`; v2 output carries no such record, so it stays
+byte-identical to the output from before the option existed (`preprocess_of` reads either).
 """
 from __future__ import annotations
 

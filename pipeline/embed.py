@@ -30,7 +30,7 @@ def embed(manifests: Path, language: str = "minilm", batch_size: int = 64, threa
     import torch
     from safetensors.torch import save_file
 
-    from models.language import FrozenLanguageModel, vocabulary_digest
+    from .language import FrozenLanguageModel, vocabulary_digest
 
     if batch_size < 1 or threads < 1:
         raise ValueError("batch_size and threads must be >= 1")

@@ -13,10 +13,13 @@ cannot take (`tests/test_decode.py` checks both). Other pixel formats go through
 from __future__ import annotations
 
 import hashlib
+from typing import TYPE_CHECKING
 
-import av
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    import av
 
 cv2.setNumThreads(1)   # stages parallelise over processes; OpenCV's own threads only add contention
 
@@ -89,8 +92,8 @@ def v1_offset(clip_id: str, seed: int, crop: int) -> tuple[int, int]:
 
 
 def transform_v1(frame: av.VideoFrame, crop: int, offset: tuple[int, int], quality: int) -> bytes:
-    """The reference's v1 pre-transform (reference notes section 4.3;
-    voltron/preprocessing/v1/utils.py `process_video`, transforms.py `Scale`, `RandomCropVideo`): the
+    """The reference's v1 pre-transform, which the paper's checkpoints were trained with
+    (voltron/preprocessing/v1/utils.py `process_video`, transforms.py `Scale`, `RandomCropVideo`): the
     full frame through FFmpeg's RGB conversion (`to_rgb()` there; bgr24 here gives the same pixels in
     OpenCV's order), `cv2.resize` to scaled x scaled with its default INTER_LINEAR (aspect ratio
     distorted), then the clip's crop x crop window at `offset`. The reference wrote with `cv2.imwrite`'s

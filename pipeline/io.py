@@ -1,13 +1,14 @@
 """Atomic, deterministic file output shared by every stage.
 
 Outputs are written to a temporary name beside their final path and renamed into place, so a killed
-run never leaves a half-written file under a final name. Parquet files are written with fixed
-settings so that the same table gives the same bytes.
+run never leaves a half-written file under a final name. Parquet and JSON files are written with
+fixed settings so that the same content gives the same bytes.
 """
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import secrets
 import socket
@@ -44,6 +45,22 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:
     with atomic_output(path) as tmp:
         tmp.write_bytes(data)
+
+
+def json_text(obj: Any, *, sort_keys: bool = True, indent: int | None = 1, compact: bool = False,
+              allow_nan: bool = True, ensure_ascii: bool = True) -> str:
+    """The one JSON layout: keys sorted, indent 1, a trailing newline. `compact` (no spaces, no
+    newlines) is for large per-item files; `sort_keys=False` keeps the caller's order where a format
+    fixes it (the 20BN label files)."""
+    if compact:
+        return json.dumps(obj, sort_keys=sort_keys, separators=(",", ":"), allow_nan=allow_nan,
+                          ensure_ascii=ensure_ascii) + "\n"
+    return json.dumps(obj, sort_keys=sort_keys, indent=indent, allow_nan=allow_nan, ensure_ascii=ensure_ascii) + "\n"
+
+
+def write_json(path: str | os.PathLike, obj: Any, **layout) -> None:
+    """`obj` as JSON (`json_text` layout options), UTF-8, written atomically."""
+    write_bytes(path, json_text(obj, **layout).encode("utf-8"))
 
 
 def write_parquet(path: str | os.PathLike, table: pa.Table, metadata: dict[str, str] | None = None) -> None:

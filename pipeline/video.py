@@ -3,19 +3,24 @@
 FFmpeg decodes a truncated or damaged WebM without raising: it logs "File ended prematurely" or
 "Invalid track number" and stops early. We capture FFmpeg's error-level log lines and compare the
 decoded duration with the container's declared duration, so such clips are caught, not half-used.
+
+`$VOLTRON_PYAV` names another module with the part of PyAV's API used here (default `av`, PyAV
+itself): the GPU experiment decodes through OpenCV with `experiments/claims-gpu/opencv_av`, which is
+never importable as `av`.
 """
 from __future__ import annotations
 
 import contextlib
+import importlib
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-import av
-import av.logging
-
 from .reasons import Reason
 
+av = importlib.import_module(os.environ.get("VOLTRON_PYAV", "av"))
+importlib.import_module(av.__name__ + ".logging")
 av.logging.set_level(av.logging.ERROR)   # keep FFmpeg's error lines so Capture() can see them
 av.logging.set_skip_repeated(False)      # ...every time, not only the first time a message repeats
 

@@ -29,7 +29,7 @@ def _module(name: str):
 
 
 def _env(**extra) -> dict:
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE / "shim"), str(HERE), str(ROOT)]), **extra}
+    return {**os.environ, "VOLTRON_PYAV": "opencv_av", "PYTHONPATH": os.pathsep.join([str(HERE), str(ROOT)]), **extra}
 
 
 def _frames(manifests: Path, shards: Path) -> dict[tuple[str, int], np.ndarray]:
@@ -41,10 +41,12 @@ def _frames(manifests: Path, shards: Path) -> dict[tuple[str, int], np.ndarray]:
     return out
 
 
-def test_the_shim_is_what_python_imports_as_av_on_the_gpu_path():
-    out = subprocess.run([sys.executable, "-c", "import av; print(av.__version__)"], env=_env(),
-                         capture_output=True, text=True, check=True).stdout.strip()
-    assert out == "0+opencv-shim"
+def test_the_stand_in_is_what_video_decodes_with_on_the_gpu_path_and_never_av():
+    code = "import av; from pipeline.video import av as used; print(used.__version__, av.__version__)"
+    used, real = subprocess.run([sys.executable, "-c", code], env=_env(), cwd=ROOT,
+                                capture_output=True, text=True, check=True).stdout.split()
+    assert used == "0+opencv-shim"
+    assert real != used            # `import av` is PyAV itself, whatever is on the path
 
 
 def test_opencv_decodes_the_frames_pyav_does(built, tmp_path):
@@ -78,7 +80,7 @@ def _refer(folder: Path, sentences: list[str]) -> Path:
 def test_packed_language_model_gives_the_bundled_ones_features_on_its_texts(built, tmp_path):
     from transformers import AutoTokenizer
 
-    from models.language import FrozenLanguageModel, vocabulary_digest
+    from pipeline.language import FrozenLanguageModel, vocabulary_digest
     lm = _module("lm")
     _, manifests, _ = built
     refer = _refer(tmp_path / "refer", ["the red mug on the left", "bowl behind the banana", "the small green box"])

@@ -1,5 +1,6 @@
-"""`decode --preprocess v1`: the authors' v1 frame rule (reference notes section 4.3), which
-the released checkpoints were trained on, next to the default v2 rule, which must not change."""
+"""`decode --preprocess v1`: the authors' v1 frame rule (voltron-robotics' `voltron/preprocessing/v1`:
+246 x 246 resize, one random 224 crop per clip), which the released checkpoints were trained on, next
+to the default v2 rule, which must not change."""
 import hashlib
 import json
 import tarfile

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from models.config import ModelConfig, preset
-from models.language import CLS_ID, SEP_ID
+from pipeline.language import CLS_ID, SEP_ID
 from models.m3ae import M3AE
 from models.patches import random_masking
 

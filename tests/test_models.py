@@ -7,7 +7,7 @@ import torch.nn.functional as F
 
 import models
 from models.blocks import Block, attention_mask
-from models.language import null_language
+from pipeline.language import null_language
 from models.patches import gather_tokens, random_masking
 
 RES = 64

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from models.config import preset
-from models.language import CLS_ID, SEP_ID
+from pipeline.language import CLS_ID, SEP_ID
 from models.r3m import R3M, info_nce, pool_language, reward_head, tcn_loss
 from models.resnet import resnet50
 

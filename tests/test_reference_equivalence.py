@@ -16,7 +16,7 @@ import pytest
 import torch
 
 import models
-from models.language import bundled_dir
+from pipeline.language import bundled_dir
 from models.reference import convert_state
 from train.optim import make_optimizer, param_groups
 

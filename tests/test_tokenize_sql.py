@@ -20,7 +20,7 @@ def test_captions_match_the_reference_tokenisation(built):
     assert c["label"] == "Opening a drawer"
     assert c["input_ids"] == [101, 3098, 1037, 13065, 102] + [0] * 15
     assert c["attention_mask"] == [1] * 5 + [0] * 15 and c["n_tokens"] == 5 and not c["truncated"]
-    # the example of the reference notes (voltron-robotics.md §1.2)
+    # a Sth-Sth caption with the ids the reference package's tokenizer gives it (padded to 20)
     tok = load_tokenizer()
     ids = tok("Putting a white remote into a cardboard box", padding="max_length", max_length=20)["input_ids"]
     assert ids == [101, 5128, 1037, 2317, 6556, 2046, 1037, 19747, 3482, 102] + [0] * 10

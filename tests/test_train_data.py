@@ -57,7 +57,7 @@ def test_vgen_gating_comes_from_u_and_cached_features_match_the_lm(embedded):
     rows = [r for r in pq.read_table(m / "index" / "epoch-000.parquet").to_pylist() if r["kind"] == "pair"]
     gen = [bool(ds[i]["generate"]) for i in range(len(ds))]
     assert gen == [r["u"] < 0.5 for r in rows] and 0 < sum(gen) < len(gen)
-    from models.language import FrozenLanguageModel
+    from pipeline.language import FrozenLanguageModel
     lm = FrozenLanguageModel("minilm")
     item = ds[0]
     want = lm(item["input_ids"][None], item["attention_mask"][None])[0]

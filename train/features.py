@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from models.language import vocabulary_digest
+from pipeline.language import vocabulary_digest
 from pipeline.embed import language_dir
 
 from .needs import DataNeeds, RunError

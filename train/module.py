@@ -7,7 +7,6 @@ uses the warm-up's first value, not 0 as in the reference).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -16,7 +15,7 @@ import torch
 
 import models
 import models.config
-from pipeline.io import write_bytes
+from pipeline.io import write_json
 from .needs import DataNeeds, RunError, data_needs
 from .optim import make_optimizer, param_groups, scaled_lr, warmup_cosine
 
@@ -149,5 +148,5 @@ class PretrainModule(L.LightningModule):
                      if k.endswith("_epoch") or k.startswith("val/")}
             path = Path(self.hparams.metrics_file)
             path.parent.mkdir(parents=True, exist_ok=True)
-            write_bytes(path, (json.dumps({"model": self.hparams.model, "epochs": self.trainer.current_epoch,
-                                           "steps": self.global_step, **final}, indent=1) + "\n").encode())
+            write_json(path, {"model": self.hparams.model, "epochs": self.trainer.current_epoch,
+                              "steps": self.global_step, **final}, sort_keys=False)

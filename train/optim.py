@@ -1,4 +1,5 @@
-"""Optimisers and schedules of the reference (notes section 3), as small functions."""
+"""Optimisers and schedules of the reference (voltron-robotics 1.1.0's `configure_optimizer` methods and
+`voltron/models/util/optimization.py`), as small functions."""
 from __future__ import annotations
 
 import math

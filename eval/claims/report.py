@@ -11,7 +11,7 @@ import numpy as np
 from .. import report as eval_report
 from pipeline.io import atomic_output
 
-from ..results import write_json
+from pipeline.io import write_json
 from . import curves, effects
 from .catalog import CLAIMS, Results
 

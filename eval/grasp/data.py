@@ -5,12 +5,12 @@
     <root>/label/<id>.png                    single-channel: 0 negative, 128 positive, 255 unlabelled
 
 `root` may also be the folder holding ``suction-based/data`` (the reference's ``data/grasping``).
-Preprocessing (reference §1.3): pad to a square (black image, label padded with 255 = unlabelled),
-classes c = round(2 v / 255) -> 0 neg, 1 pos, 2 ignore, class map resized to 80 x 80 (nearest, as
-torch's interpolate picks src = floor(dst * scale)), image resized to 224. Examples whose 80 x 80
-labels are all "ignore" are skipped, as the reference does, but listed in the results, not dropped
-silently. The loader refuses RGBA images, RGB labels, unknown label values, blank or duplicate split
-lines and missing files, naming the file.
+Preprocessing (the authors' voltron-evaluation grasp loader): pad to a square (black image, label padded
+with 255 = unlabelled), classes c = round(2 v / 255) -> 0 neg, 1 pos, 2 ignore, class map resized to
+80 x 80 (nearest, as torch's interpolate picks src = floor(dst * scale)), image resized to 224. Examples
+whose 80 x 80 labels are all "ignore" are skipped, as the reference does, but listed in the results, not
+dropped silently. The loader refuses RGBA images, RGB labels, unknown label values, blank or duplicate
+split lines and missing files, naming the file.
 """
 from __future__ import annotations
 

@@ -1,12 +1,12 @@
 """Grasp affordance harness: frozen features -> MAP (25 latents, a 5 x 5 grid) -> SETR-PUP -> 80 x 80
 3-class map, with the reference's cross-validation and model selection, repeated over head seeds.
 
-Per head seed s (seed + 1000 s; s = 0 is the reference's single seed): folds (reference §1.2) are
-the sorted train ids, fold k validating on ids[k*n_val:(k+1)*n_val] and training on the rest, its
-head seeded with (seed_s + k). In each fold the epoch with the best validation Top-1 % precision
-("p99") is kept; the seed's test numbers are those of the fold with the lowest validation loss (as
-the reference's code does; its comment says p99). Each headline metric is reported as the mean over
-seeds with a 95 % interval (`eval/stats.py`) from per-image TP / FP counts.
+Per head seed s (seed + 1000 s; s = 0 is the reference's single seed): folds (the authors' code: five of
+170 validation images each) are the sorted train ids, fold k validating on ids[k*n_val:(k+1)*n_val] and
+training on the rest, its head seeded with (seed_s + k). In each fold the epoch with the best validation
+Top-1 % precision ("p99") is kept; the seed's test numbers are those of the fold with the lowest
+validation loss (as the reference's code does; its comment says p99). Each headline metric is reported
+as the mean over seeds with a 95 % interval (`eval/stats.py`) from per-image TP / FP counts.
 
 The trivial baselines (`eval/baselines.py`: prior, chance) skip features and heads and go through the
 same metric, seeds and interval.

@@ -5,7 +5,7 @@ The packaged model is 83.5 MB and its 30522-row word embedding alone 47 MB in fp
 64 MiB carry limit beside the clips. Every text the run feeds the language model is known beforehand
 (the claims captions, the refer proxy's sentences, the grasp prompt), so `pack` keeps the rows of their
 token ids and `expand` rebuilds, on the GPU machine, a saved Hugging Face model whose other rows are
-zero; `models.language` loads it as a folder source (`ModelConfig.language`), so no code changes.
+zero; `pipeline.language` loads it as a folder source (`ModelConfig.language`), so no code changes.
 `check` refuses texts that would hit a dropped row (exit 2), so none is silently embedded as zeros.
 
     python experiments/claims-gpu/lm.py pack --manifests M --refer DIR --out FILE
@@ -49,7 +49,7 @@ def used_ids(tokenizer, manifests: Path, refer: Path) -> list[int]:
 def pack(manifests: Path, refer: Path, out: Path) -> dict:
     from safetensors.torch import save_file
 
-    from models.language import build_language_model
+    from pipeline.language import build_language_model
     from pipeline.io import atomic_output
     from pipeline.language_files import bundled_dir, load_tokenizer
     lm, tok = build_language_model("minilm"), load_tokenizer("minilm")

@@ -4,7 +4,7 @@
 #
 #   bash experiments/claims-gpu/run.sh
 #
-# It installs the carried wheels, decodes the carried clips (OpenCV under PyAV's name: shim/av),
+# It installs the carried wheels, decodes the carried clips (OpenCV for PyAV: opencv_av, by $VOLTRON_PYAV),
 # draws the index, embeds the captions with the packed language model, renders the grasp and refer
 # proxies, pretrains params.yaml's models at ViT-S/224 (configs/), evaluates them and their baselines
 # (the models' forward pass on the GPU: gpu_featurizer.py) and writes results/claims-gpu/ (report.md,
@@ -27,7 +27,7 @@ if [ -d $C/gl ] && [ "$(id -u)" = 0 ]; then for f in $C/gl/*.deb; do dpkg -x "$f
 if compgen -G "$C/wheels/*.whl" >/dev/null; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$SITE" $C/wheels/*.whl
 fi
-export PYTHONPATH=$PWD/$P/shim:$PWD/$P:$SITE:$PWD${PYTHONPATH:+:$PYTHONPATH}
+export VOLTRON_PYAV=opencv_av PYTHONPATH=$PWD/$P:$SITE:$PWD${PYTHONPATH:+:$PYTHONPATH}
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-egl} PYTHONUNBUFFERED=1
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 OMP_WAIT_POLICY=PASSIVE
 N=$(nproc); WK=$(( N > 2 ? N - 1 : 1 ))

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from . import captions
-from .files import write_json, write_webm
+from ..io import write_json
+from .files import write_webm
 from .plan import HEIGHT, MAX_WIDTH, ClipSpec, make_specs, resolve_cameras, resolve_tasks
 
 VIDEO_DIR = "20bn-something-something-v2"
@@ -78,8 +79,8 @@ def generate(out: str | os.PathLike, clips: int = 240, seed: int = 0, workers: i
                         placeholders=res.placeholders)
         listings[spec.split].append(item)
     for split in ("test", "validation", "train"):
-        write_json(listing_path(out, split), listings[split])
-    write_json(listing_path(out, "labels"), captions.class_ids(tasks))
+        write_json(listing_path(out, split), listings[split], sort_keys=False, ensure_ascii=False)
+    write_json(listing_path(out, "labels"), captions.class_ids(tasks), sort_keys=False, ensure_ascii=False)
 
     return {
         "out": str(out), "clips": clips, "seed": seed, "workers": workers,

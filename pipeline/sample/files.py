@@ -7,14 +7,13 @@ drops the random Matroska track/segment UIDs, so the same frames always give the
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import av
 import numpy as np
 
-from ..io import atomic_output, write_bytes
+from ..io import atomic_output
 
 FPS = 12
 VP9_OPTIONS = {
@@ -38,7 +37,3 @@ def write_webm(path: Path, frames: Sequence[np.ndarray], fps: int = FPS) -> None
                 container.mux(stream.encode(frame))
             container.mux(stream.encode(None))
 
-
-def write_json(path: Path, obj: Any) -> None:
-    """Pretty JSON with a fixed layout (indent 1, UTF-8, trailing newline); dict order is the caller's."""
-    write_bytes(path, (json.dumps(obj, indent=1, ensure_ascii=False) + "\n").encode("utf-8"))

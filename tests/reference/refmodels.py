@@ -16,7 +16,7 @@ from pathlib import Path
 
 MAX_LANG_LEN = 20
 VOCAB_SIZE = 30522
-EXPECTED_IDS = {  # shared/reference/voltron-robotics.md §1.2 [verified]
+EXPECTED_IDS = {  # the ids voltron-robotics 1.1.0's DistilBERT tokenizer gives (checked by running it)
     "Putting a white remote into a cardboard box": [101, 5128, 1037, 2317, 6556, 2046, 1037, 19747, 3482, 102]
     + [0] * 10,
 }

@@ -5,7 +5,7 @@ Import this module inside the reference venv *before* ``voltron`` or ``torchvisi
     import refshim  # noqa: F401
     import voltron
 
-What it does (shared/reference/voltron-robotics.md §5.2):
+What it does (each item answers a failure the 1.1.0 wheel shows offline on Python 3.11):
 
 1. PyPI's ``torchvision==0.28.0`` is CUDA-linked; beside the CPU torch its ``_C.so`` cannot load, and
    ``import torchvision`` then dies with ``RuntimeError: operator torchvision::nms does not exist`` (its

@@ -4,8 +4,9 @@
 #
 #   bash tests/reference/setup_ref_env.sh VENV_DIR        # e.g. .venv-ref
 #
-# Recipe = shared/reference/voltron-robotics.md §5.1, trimmed to what `import voltron` and the
-# construction of VCond/VDual/VGen/VMVP/VR3M need (no gdown / wandb / data-pipeline extras):
+# Recipe = a from-scratch install of the 1.1.0 wheel that works offline on Python 3.11, trimmed to
+# what `import voltron` and the construction of VCond/VDual/VGen/VMVP/VR3M need (no gdown / wandb /
+# data-pipeline extras):
 #   1. torch==2.13.0 FIRST (the local CPU wheel in /opt/wheels); a constraints file then pins it so no
 #      later step can pull a CUDA torch;
 #   2. voltron-robotics==1.1.0 and torchvision==0.28.0 with --no-deps (the declared pins
@@ -14,8 +15,8 @@
 #   3. numpy pillow einops transformers==4.57.6, hydra-core==1.3.2 omegaconf==2.3.0, and gdown: not for
 #      downloading (there is no network to Google Drive here) but because voltron/models/materialize.py
 #      imports it at module level, so `import voltron` fails without it. The data-pipeline extras of
-#      §5.1 (h5py, pandas, rich, av, hurry.filesize, jsonlines) are NOT imported by `import voltron` or
-#      by the model classes and are left out.
+#      the full install (h5py, pandas, rich, av, hurry.filesize, jsonlines) are NOT imported by
+#      `import voltron` or by the model classes and are left out.
 # A stamp file VENV_DIR/.ref-env-ok (holding the recipe hash) makes a second run a no-op.
 set -euo pipefail
 

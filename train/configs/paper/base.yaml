@@ -8,7 +8,7 @@ seed_everything: 21
 model:
   size: small
   language: distilbert      # distilbert-base-uncased from the local Hugging Face cache (never downloaded)
-  base_lr: 1.5e-4           # x effective batch / 256 = 6e-4 peak (reference notes section 3)
+  base_lr: 1.5e-4           # x effective batch / 256 = 6e-4 peak (the authors' `configure_optimizer` scaling)
   min_lr: 0.0
   warmup_epochs: 20
   effective_batch: 1024

@@ -9,21 +9,21 @@ seed_everything: 21
 model:
   size: small
   language: distilbert      # distilbert-base-uncased from the local Hugging Face cache (never downloaded)
-  base_lr: 1.5e-4           # x effective batch / 256 = 6e-4 peak (reference notes section 3)
+  base_lr: 1.5e-4           # x effective batch / 256 = 6e-4 peak (the authors' `configure_optimizer` scaling)
   min_lr: 0.0
   warmup_epochs: 20
   effective_batch: 1024
   compile: true             # models.compile_blocks: fused norms/activations around the GEMMs
   matmul_precision: high    # TF32 for what bf16 autocast leaves in fp32
-  decay_tokens: true        # the reference decays learned tokens and frame embeddings too (notes section 3)
+  decay_tokens: true        # the reference decays learned tokens and frame embeddings too (any >= 2-D non-bias)
   reference_compat: true    # the reference's attention masks and loss counts (models/voltron.py, r3m.py)
 data:
   manifests: manifests
   shards: shards
   batch_size: 128
   num_workers: null         # the CPUs per device, less one (train/datamodule.py); pinned memory on GPUs
-  frame_rule: reference     # first frame in the first 20 %, last in the last 20 % (notes section 4.1)
-  preprocess: v1            # 246 x 246 resize, one random 224 crop per clip (notes section 4.3)
+  frame_rule: reference     # first frame in the first 20 %, last in the last 20 % (`voltron/preprocessing/core.py`)
+  preprocess: v1            # 246 x 246 resize, one random 224 crop per clip (`voltron/preprocessing/v1/transforms.py`)
 trainer:
   accelerator: gpu
   devices: 8

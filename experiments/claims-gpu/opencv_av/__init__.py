@@ -1,4 +1,5 @@
-"""The part of PyAV's API that `pipeline/video.py` and `pipeline/frames.py` use, over OpenCV's FFmpeg.
+"""The part of PyAV's API that `pipeline/video.py` and `pipeline/frames.py` use, over OpenCV's FFmpeg;
+named so that it is never imported as `av`: `VOLTRON_PYAV=opencv_av` makes `pipeline/video.py` use it.
 
 Only for `experiments/claims-gpu/run.sh`: the GPU machine has OpenCV but not PyAV (36.6 MB, past what
 can travel), so the decode stage reads the clips through `cv2.VideoCapture` there. Frames come out as

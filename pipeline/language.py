@@ -14,7 +14,7 @@ import hashlib
 import torch
 import torch.nn as nn
 
-from pipeline.language_files import bundled_dir, load_tokenizer, missing_message
+from .language_files import bundled_dir, load_tokenizer, missing_message
 
 CLS_ID, SEP_ID, PAD_ID = 101, 102, 0
 
