@@ -1,4 +1,4 @@
-"""The claims experiment's measures and verdicts (eval/claims) on synthetic curves and results."""
+"""The claims experiment's measures and verdicts (experiments/claims) on synthetic curves and results."""
 from __future__ import annotations
 
 import csv
@@ -9,9 +9,9 @@ import zlib
 import numpy as np
 import pytest
 
-from eval.claims import curves, effects
-from eval.claims.catalog import CLAIMS, Results
-from eval.claims.report import judge
+from experiments.claims import curves, effects
+from experiments.claims.catalog import CLAIMS, Results
+from experiments.claims.report import judge
 
 
 def test_verdict_follows_the_written_rule():
@@ -124,7 +124,7 @@ def _with_metrics(row, metrics):
 def _results_tree(tmp_path):
     """runs/, res/ and base/ of a synthetic claims run: every model's init evaluated, and
     probe-short's init the same bytes as v-cond's."""
-    from eval.claims.report import CONTROL, IMITATE, MODELS, PROBES
+    from experiments.claims.report import CONTROL, IMITATE, MODELS, PROBES
     runs, res, base = tmp_path / "runs", tmp_path / "res", tmp_path / "base"
     synth = Synthetic()
     for m in {*MODELS, *PROBES}:
@@ -159,7 +159,7 @@ def _results_tree(tmp_path):
 
 
 def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
-    from eval.claims.report import build
+    from experiments.claims.report import build
     out = tmp_path / "out"
     claims = build(_results_tree(tmp_path), out, "header line")
     assert json.loads((out / "claims.json").read_text()) == claims
@@ -174,8 +174,8 @@ def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
 
 
 def test_report_reads_only_the_listed_initialisations_and_reuses_a_checked_shared_one(tmp_path):
-    from eval.claims.__main__ import main
-    from eval.claims.report import MODELS
+    from experiments.claims.__main__ import main
+    from experiments.claims.report import MODELS
     results, out = _results_tree(tmp_path), tmp_path / "out"
     for task in ("grasp", "refer"):
         for m in MODELS:
@@ -199,8 +199,8 @@ def test_report_reads_only_the_listed_initialisations_and_reuses_a_checked_share
 def test_a_run_of_grasp_and_refer_alone_judges_only_their_claims_and_names_the_rest(tmp_path):
     """claims-gpu evaluates grasp and refer only, without the probe: the other claims are left out of
     claims.json (never judged on missing data) and named in the report."""
-    from eval.claims.__main__ import main
-    from eval.claims.report import PROBES
+    from experiments.claims.__main__ import main
+    from experiments.claims.report import PROBES
     results, out = _results_tree(tmp_path), tmp_path / "out"
     for task in ("control", "imitate", "intent"):
         shutil.rmtree(results.results / task)
@@ -225,7 +225,7 @@ def _m(lo, hi):
 
 
 def test_against_random_counts_intervals_wholly_above_and_reads_the_probe():
-    from eval.claims.report import _against_random
+    from experiments.claims.report import _against_random
     rows = {"grasp": {"random": {"metrics": {"top1_pct": _m(0.18, 0.24)}},
                       "v-cond": {"metrics": {"top1_pct": _m(0.25, 0.30)}},
                       "r-mvp": {"metrics": {"top1_pct": _m(0.20, 0.26)}}}}     # overlaps: not above

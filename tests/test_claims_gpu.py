@@ -152,10 +152,10 @@ def test_pack_takes_a_spread_subset_and_refuses_what_would_not_travel(built, tmp
 @pytest.mark.timeout(1800)
 def test_run_sh_end_to_end_at_toy_size(tmp_path):
     """pack.py then run.sh with CLAIMS_GPU_SMOKE=1 in a copy of the repository: every step of the GPU
-    run, on the CPU, through the shim and the packed model, to a report with grasp and refer claims."""
+    run, on the CPU, through opencv_av and the packed model, to a report with grasp and refer claims."""
     repo = tmp_path / "repo"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(repo)], check=True)
-    for rel in ("experiments/claims-gpu", "eval/claims"):               # the working tree's, committed or not
+    for rel in ("experiments/claims-gpu", "experiments/claims"):               # the working tree's, committed or not
         shutil.rmtree(repo / rel, ignore_errors=True)
         shutil.copytree(ROOT / rel, repo / rel)
     src = _claims_like(tmp_path / "src", 12)

@@ -47,7 +47,7 @@ def cases(tmp, built, export):
                                  "--out", str(tmp / "e")], "--model nosuchmodel"),
         "eval: unreadable data": (["eval", "grasp", "--model", str(export), "--data", str(missing),
                                    "--out", str(tmp / "e2")], str(missing)),
-        "claims: no runs": (["eval.claims", "--runs", str(missing), "--results", str(missing), "--out", str(tmp / "c")],
+        "claims: no runs": (["experiments.claims", "--runs", str(missing), "--results", str(missing), "--out", str(tmp / "c")],
                             "metrics.csv"),
         "demos: not a pickle": (["eval.control.demos", "convert", str(REPO / "README.md"), str(tmp / "d.npz")],
                                 "README.md"),

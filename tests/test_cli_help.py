@@ -12,7 +12,7 @@ ENTRY_POINTS = [
     ("eval.__main__", []),
     ("eval.calibrate", ["grasp"]),
     ("eval.calibrate", ["refer"]),
-    ("eval.claims.__main__", []),
+    ("experiments.claims.__main__", []),
     ("eval.control.cli", []),
     ("eval.control.demos.__main__", []),
     ("eval.control.verify", []),

@@ -76,7 +76,7 @@ for task in $(param eval tasks); do
 done
 
 device=$(python -c "import torch; print(torch.cuda.get_device_name() if torch.cuda.is_available() else 'CPU only')")
-python -m eval.claims --runs $R --results $E/eval --baselines $E/baselines --out $E --init $INIT \
+python -m experiments.claims --runs $R --results $E/eval --baselines $E/baselines --out $E --init $INIT \
   --tasks $(param eval tasks) --probes --batch $(python -c "import yaml; print(yaml.safe_load(open('$P/configs/base.yaml'))['data']['batch_size'])") \
   --header "Made by \`bash experiments/claims-gpu/run.sh\` at commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown) on $device$([ "${CLAIMS_GPU_SMOKE:-0}" = 1 ] && echo ', SMOKE (toy size)')"
 stamp report

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from ..report import load_rows
+from eval.report import load_rows
 from . import curves, effects
 
 

@@ -8,10 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import report as eval_report
-from pipeline.io import atomic_output
-
-from pipeline.io import write_json
+from eval import report as eval_report
+from pipeline.io import atomic_output, write_json
 from . import curves, effects
 from .catalog import CLAIMS, Results
 

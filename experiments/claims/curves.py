@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import stats
+from eval import stats
 
 BLOCK = 8                 # logged steps a block (80 optimiser steps at log_every_n_steps 10)
 

@@ -1,4 +1,4 @@
-"""python -m eval.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
+"""python -m experiments.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
 [--out results/claims] [--header TEXT] [--params FILE | --init MODEL ...] [--tasks TASK ...]
 [--probes [RUN ...]] [--batch N]: the claims experiment's verdicts, report and figures."""
 from __future__ import annotations
@@ -15,7 +15,7 @@ from .report import MODELS, PROBES, TASKS, build
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m eval.claims", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m experiments.claims", description=__doc__)
     ap.add_argument("--runs", type=Path, default=Results.runs,
                     help="the claims models' training runs (<runs>/<model>/csv/metrics.csv; default %(default)s)")
     ap.add_argument("--results", type=Path, default=Results.results,
