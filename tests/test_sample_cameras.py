@@ -16,8 +16,8 @@ from test_sample_sets import evaluation_tasks_and_cameras  # noqa: E402
 
 from pipeline.sample import CAMERA_SETS, CAMERAS, coverage  # noqa: E402
 from pipeline.sample.plan import CAMERA_WIDTHS, CLAIMS_TASKS, HEIGHT, MAX_WIDTH, plan_clips  # noqa: E402
-from pipeline.sample.render import (ORBIT_CAMERAS, ROLLED_CAMERAS, CameraRenderer, camera_pose,  # noqa: E402
-                                    image_x, is_rolled)
+from pipeline.render import (ORBIT_CAMERAS, ROLLED_CAMERAS, CameraRenderer, camera_pose, image_x,  # noqa: E402
+                             is_rolled)
 
 CLAIMS = CAMERA_SETS["claims"]
 #: World points for the markers: over the table, clear of the arm at reset from every camera tested.

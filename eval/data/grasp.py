@@ -49,7 +49,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from eval.data.mjrender import SceneCamera, backproject  # first: it defaults MUJOCO_GL before MuJoCo loads GL
+from pipeline.render import CameraRenderer, backproject  # first: it defaults MUJOCO_GL before MuJoCo loads GL
 
 import mujoco  # noqa: E402
 
@@ -160,12 +160,12 @@ def render_scene(rng: np.random.Generator, width: int, height: int) -> Sample:
     for _ in range(SETTLE_STEPS):
         mujoco.mj_step(model, data)
     mujoco.mj_forward(model, data)
-    with SceneCamera(model, width, height) as camera:
-        frame = camera.render(data, CAMERA)
+    with CameraRenderer(model, height, width) as camera:
+        frame = camera.frame(data, CAMERA)
         intrinsics, pose = camera.intrinsics(CAMERA), camera.pose(data, CAMERA)
         label = suction_labels(frame.depth, frame.geom, intrinsics, pose, model, data)
         _move_objects_out_of_view(model, data)
-        background = camera.render(data, CAMERA, segmentation=False)
+        background = camera.frame(data, CAMERA, segmentation=False)
     _blank_sparse_annotation(label, frame.geom, np.flatnonzero(model.geom_bodyid > 0), rng)
     return Sample(frame.rgb, frame.depth, background.rgb, background.depth, label, intrinsics, pose)
 

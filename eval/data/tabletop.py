@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from eval.data.mjrender import SceneCamera  # first: it defaults MUJOCO_GL before MuJoCo loads GL
+from pipeline.render import CameraRenderer  # first: it defaults MUJOCO_GL before MuJoCo loads GL
 
 import mujoco  # noqa: E402
 
@@ -141,7 +141,7 @@ class Tabletop:
         self.model = mujoco.MjModel.from_xml_string(_scene_xml(pool))
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
-        self.camera = SceneCamera(self.model, width, height)
+        self.camera = CameraRenderer(self.model, height, width)
         self.table = self.model.geom("table").id
         self.geoms = [self.model.geom(f"object{k}").id for k in range(len(pool))]
         self.bodies = [self.model.body(f"object{k}").id for k in range(len(pool))]
@@ -217,7 +217,7 @@ class Tabletop:
         return False
 
     def observe(self, take_id: int) -> Take:
-        frame = self.camera.render(self.data, CAMERA, depth=False)
+        frame = self.camera.frame(self.data, CAMERA, depth=False)
         instance_of_geom = np.zeros(self.model.ngeom + 1, dtype=np.uint16)  # index geom id + 1; -1 -> 0
         for i, k in enumerate(self.placed):
             instance_of_geom[self.geoms[k] + 1] = i + 1

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipeline.sample.render import CameraRenderer
+from pipeline.render import CameraRenderer
 
 TABLE_X, TABLE_Y, TABLE_TOP = (-0.3, 0.3), (0.4, 0.65), 0.0   # the table's front half: in every view
 CLEARANCE = 0.15

@@ -8,7 +8,7 @@ same articulated joint position, the same hand start. Each task keeps its own go
 goes in through Meta-World's own reset (a frozen ``_last_rand_vec``), so every env computes its own
 ``_target_pos`` from it, and the start-dependent values its reward reads are recomputed for the new
 joint state (`_RESTART`). The first frames of the two tasks then render bit-identically (goal sites
-are hidden by `pipeline.sample.render`) and their ``data.qpos`` are equal.
+are hidden by `pipeline.render`) and their ``data.qpos`` are equal.
 
 - drawer: drawer-open / drawer-close (sawyer_drawer.xml) start with the drawer half open
   (slide -0.08 of its 0.16 m range): open must pull it to the stop, close must push it in.

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..render import ORBIT_CAMERAS
 from .captions import CAPTIONS
-from .render import ORBIT_CAMERAS
 
 #: Meta-World v3 tasks, each driven by its scripted expert policy (order = round-robin order).
 TASKS: tuple[str, ...] = (

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .render import CameraRenderer, image_x
+from ..render import CameraRenderer, image_x
 
 FPS = 12
 SIM_HZ = 80
