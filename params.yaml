@@ -34,7 +34,7 @@ tokenize:
   max_length: 20
 
 embed:
-  language: minilm          # the frozen LM whose features pretraining reads (see models/language.py)
+  language: minilm          # the frozen LM whose features pretraining reads (see pipeline/language.py)
   batch_size: 64
   threads: 1                # one thread and a fixed batch: bit-identical features run to run
 
@@ -43,7 +43,7 @@ pretrain:                   # one DVC stage per model: python -m train fit --con
   # evaluate.models) for every model: ~12 min more on 2 cores, past the 30-min default budget
   models: [v-cond, v-gen, r-mvp, r-r3m-vit]
 
-proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref layouts (eval/data/)
+proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref layouts (pipeline/proxies/)
   grasp:
     n_train: 600
     n_test: 400
@@ -75,4 +75,4 @@ episodic:                   # control and imitate: live MuJoCo rollouts, minutes
   baselines: [oracle, random]   # ground-truth object state (the upper bound) and a frozen random network
   blind: v-cond             # imitate's language-blind row: this model with every instruction removed
   control_args: --seeds 0 1 2   # any `python -m eval control` option over the profile
-  imitate_args: --seeds 3   # any `python -m eval imitate` option over the profile
+  imitate_args: --seeds 0 1 2   # any `python -m eval imitate` option over the profile

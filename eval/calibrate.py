@@ -21,16 +21,16 @@ noise level with its intervals, the other rungs as bands. Exit status 2 on bad i
 """
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
-import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import torch
 
 from . import stats
-from .images import DataError
+from .cli import Command
 from .results import write_results
 
 HEADLINE = {"grasp": "top1_pct", "refer": "acc25"}
@@ -95,49 +95,47 @@ def checks(task: str, results: dict[str, dict], noise: list[float]) -> dict:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    from .__main__ import ModelError, add_task_options, run_task, task_config
-    ap = argparse.ArgumentParser(prog="python -m eval calibrate", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("task", choices=("grasp", "refer"), help="the task to calibrate")
-    ap.add_argument("--data", type=Path, required=True,
-                    help="the task's dataset folder (ARC layout for grasp, OCID-Ref layout for refer)")
-    ap.add_argument("--out", type=Path, default=None, help="default results/calibration/<task>")
-    ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 2.0, 4.0],
-                    help="noise levels, in standard deviations of each oracle dimension")
-    ap.add_argument("--reuse", type=Path, default=None,
-                    help="folder of finished runs (e.g. results/eval/grasp) whose oracle / random to reuse "
-                         "when they ran with this configuration")
-    task = argv[0] if argv else None
-    add_task_options(ap, task if task in ("grasp", "refer") else "grasp")
-    a = ap.parse_args(argv)
-    if a.threads:
-        torch.set_num_threads(a.threads)
-    out = a.out or Path("results/calibration") / a.task
-    log = lambda m: print(m, file=sys.stderr)  # noqa: E731
-    try:
-        cfg, _ = task_config(a.task, a)
-        results, rungs, items = {}, [], {}
-        for name, level, featurizer in ladder(a.task, a.data, a.noise, cfg.seed):
-            r = reused(a.reuse, name, cfg) if name in ("oracle", "random") else None
-            log(f"calibrate {a.task}: {name}" + (f" (reusing {r['reused']})" if r else ""))
-            if r is None:
-                r = run_task(a.task, featurizer, a.data, cfg, a.cache, log=lambda m: None, workers=a.workers)
-            results[name] = r["metrics"]
-            items[name] = r["items"]
-            se = {k: round(stats.standard_error(v["num"], v["den"]), 4) for k, v in r["items"]["metrics"].items()}
-            rungs.append({"name": name, "noise": level, "featurizer": featurizer.identity, "metrics": r["metrics"],
-                          "standard_error": se, "collapsed": r.get("collapsed", False),
-                          "reused": r.get("reused") is not None, "seconds": r["seconds"]["total"]})
-    except (DataError, ModelError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    metric = HEADLINE[a.task]
-    trained = [r for r in rungs if r["name"] != BLIND[a.task]]
+@dataclass(kw_only=True)
+class CalibrateOptions:
+    task: Literal["grasp", "refer"]         # the task to calibrate
+    data: Path                              # the task's dataset folder (ARC layout for grasp, OCID-Ref for refer)
+    out: Path | None = None                 # default results/calibration/<task>
+    noise: tuple[float, ...] = (1.0, 2.0, 4.0)   # noise levels, in standard deviations of each oracle dimension
+    reuse: Path | None = None               # finished runs (e.g. results/eval/grasp) whose oracle / random to reuse when they ran alike
+    cache: Path | None = None               # feature cache (default $VOLTRON_EVAL_CACHE or ~/.cache/voltron-repro/eval)
+    threads: int | None = None              # torch threads (default: torch's own)
+    workers: int = 1                        # processes training head seeds (the same bytes for any count)
+    profile: str = "paper"                  # the calibrated task's profile (eval/profiles/), or a .yaml
+
+
+def main(opts: CalibrateOptions, cfg) -> int:
+    """`python -m eval calibrate grasp|refer`: every rung, checks, detectable difference, the figure."""
+    from .driver import begin, head_config, log, run_task
+    if opts.task == "grasp":
+        from .grasp.task import run as task_run
+    else:
+        from .refer.task import run as task_run
+    begin(opts)
+    out = opts.out or Path("results/calibration") / opts.task
+    cfg = head_config(opts.task, cfg, opts.workers)
+    results, rungs, items = {}, [], {}
+    for name, level, featurizer in ladder(opts.task, opts.data, list(opts.noise), cfg.seed):
+        r = reused(opts.reuse, name, cfg) if name in ("oracle", "random") else None
+        log(f"calibrate {opts.task}: {name}" + (f" (reusing {r['reused']})" if r else ""))
+        if r is None:
+            r = run_task(task_run, featurizer, opts.data, cfg, opts.cache, log=lambda m: None, workers=opts.workers)
+        results[name] = r["metrics"]
+        items[name] = r["items"]
+        se = {k: round(stats.standard_error(v["num"], v["den"]), 4) for k, v in r["items"]["metrics"].items()}
+        rungs.append({"name": name, "noise": level, "featurizer": featurizer.identity, "metrics": r["metrics"],
+                      "standard_error": se, "collapsed": r.get("collapsed", False),
+                      "reused": r.get("reused") is not None, "seconds": r["seconds"]["total"]})
+    metric = HEADLINE[opts.task]
+    trained = [r for r in rungs if r["name"] != BLIND[opts.task]]
     se = statistics.median(r["standard_error"][metric] for r in trained)
     result = {
-        "task": a.task, "profile": a.profile, "data": str(a.data), "seeds": cfg.seeds, "rungs": rungs,
-        "checks": checks(a.task, results, a.noise), "interval": stats.METHOD,
+        "task": opts.task, "profile": opts.profile, "data": str(opts.data), "seeds": cfg.seeds, "rungs": rungs,
+        "checks": checks(opts.task, results, list(opts.noise)), "interval": stats.METHOD,
         "detectable": {"metric": metric, "median_standard_error": round(se, 4),
                        "difference": round(stats.detectable_difference(se), 4), "alpha": 0.05, "power": 0.8,
                        "test_groups": len(next(iter(items.values()))["groups"])},
@@ -146,10 +144,18 @@ def main(argv: list[str] | None = None) -> int:
     from .report import calibration_figure
     calibration_figure(result, out / "calibration.png")
     c = result["checks"]
-    log(f"calibrate {a.task}: monotone {c['monotone']}, constant at the blind level {c['constant_at_blind_level']}, "
+    log(f"calibrate {opts.task}: monotone {c['monotone']}, constant at the blind level {c['constant_at_blind_level']}, "
         f"detectable difference {result['detectable']['difference']} ({metric})")
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def _options(argv: list[str]) -> tuple[type, ...]:
+    """The calibrated task's config: `calibrate grasp` takes grasp's options, `calibrate refer` refer's."""
+    if next((a for a in argv if a in ("grasp", "refer")), "grasp") == "grasp":
+        from .grasp.task import GraspConfig as Config
+    else:
+        from .refer.task import ReferConfig as Config
+    return CalibrateOptions, Config
+
+
+COMMAND = Command(__doc__, (CalibrateOptions,), main, positional=("task",), choose=_options)

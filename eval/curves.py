@@ -1,6 +1,6 @@
 """Training curves for `dvc plots`: one file per loss term, every model in it, so each chart overlays them.
 
-    python -m eval.curves --logs results/train-logs --out results/curves
+    python -m eval curves --logs results/train-logs --out results/curves
 
 `<logs>/<model>.csv` is a run's Lightning CSV log (one wide row per logged step, `train/<term>_step`
 and `val/<term>` columns; each pretrain stage copies its own there, so one stage can depend on every
@@ -11,13 +11,14 @@ epoch-mean columns (`_epoch`) are not terms and are left out.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import io
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.io import write_bytes
+
+from .cli import Command, UsageError
 
 
 class CurveError(ValueError):
@@ -89,21 +90,19 @@ def write_curves(logs_dir: Path, out: Path) -> list[str]:
     return sorted(tables)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m eval.curves", description=__doc__.split("\n\n")[0])
-    p.add_argument("--logs", type=Path, default=Path("results/train-logs"),
-                   help="folder of <model>.csv training logs (Lightning CSV logs)")
-    p.add_argument("--out", type=Path, default=Path("results/curves"),
-                   help="folder for the <split>-<term>.csv files dvc plots overlays")
-    a = p.parse_args(argv)
+@dataclass(kw_only=True)
+class CurvesOptions:
+    logs: Path = Path("results/train-logs")   # folder of <model>.csv training logs (Lightning CSV logs)
+    out: Path = Path("results/curves")        # folder for the <split>-<term>.csv files dvc plots overlays
+
+
+def main(opts: CurvesOptions) -> int:
     try:
-        names = write_curves(a.logs, a.out)
+        names = write_curves(opts.logs, opts.out)
     except CurveError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"{len(names)} curves in {a.out}: {', '.join(names)}")
+        raise UsageError(str(e)) from None
+    print(f"{len(names)} curves in {opts.out}: {', '.join(names)}")
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+COMMAND = Command(__doc__, (CurvesOptions,), main)

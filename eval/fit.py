@@ -11,6 +11,7 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.nn as nn
@@ -21,19 +22,19 @@ from .features import FeatureTable
 @dataclass
 class FitConfig:
     """What every adapter's training takes; each task's config extends it with its own defaults."""
-    epochs: int = 10
-    batch_size: int = 512
-    eval_batch_size: int = 512
-    lr: float = 1e-3
-    weight_decay: float = 0.01      # torch's AdamW default, as the reference
-    seed: int = 7
-    extractor: str = "map"
-    schedule: str = "constant"      # constant (the reference) | cosine (decay to 0 over all steps)
+    epochs: int = 10                # training epochs of each head
+    batch_size: int = 512           # head training batch size
+    eval_batch_size: int = 512      # batch size of validation and test predictions
+    lr: float = 1e-3                # AdamW learning rate of the head
+    weight_decay: float = 0.01      # AdamW weight decay (torch's default, as the reference)
+    seed: int = 7                   # the first head seed (the reference's); seed s is seed + 1000 s
+    extractor: Literal["map", "mean", "cls", "grid"] = "map"   # how the frozen tokens are pooled
+    schedule: Literal["constant", "cosine"] = "constant"   # constant (the reference) or cosine decay to 0
     seeds: int = 5                  # head seeds (seed, seed + 1000, ...); 1 = the reference's single run
     width: int | None = None        # tokens projected to this width before pooling (None: the backbone's)
     map_heads: int | None = None    # MAP heads (None: 2 x the backbone's, as the reference)
     standardize: bool = False       # z-score token dimensions by training-item statistics
-    precision: str = "fp32"         # fp32 | bf16 (CPU autocast of the frozen backbone and the head)
+    precision: Literal["fp32", "bf16", "auto"] = "fp32"   # bf16: CPU autocast of backbone and head; auto: bf16 where the CPU has bf16 instructions
 
 
 @dataclass

@@ -10,17 +10,16 @@ intent's scorers share one run, `<results>/intent/{metrics,details,items}.json`,
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import stats
-from pipeline.io import atomic_output, write_bytes
+from pipeline.io import atomic_output, write_bytes, write_json
 
-from pipeline.io import write_json
+from . import stats
+from .cli import Command, UsageError
 
 TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
          "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"]),
@@ -235,24 +234,20 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
     return report
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m eval report", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--results", type=Path, default=Path("results/eval"),
-                    help="evaluation results, <results>/<task>/<row>/ (default %(default)s)")
-    ap.add_argument("--calibration", type=Path, default=Path("results/calibration"),
-                    help="calibration runs, <calibration>/<task>/details.json (default %(default)s)")
-    ap.add_argument("--out", type=Path, default=Path("results"),
-                    help="where to write report.json, report.md and report/ figures (default %(default)s)")
-    a = ap.parse_args(argv)
+@dataclass(kw_only=True)
+class ReportOptions:
+    results: Path = Path("results/eval")              # evaluation results, <results>/<task>/<row>/
+    calibration: Path = Path("results/calibration")   # calibration runs, <calibration>/<task>/details.json
+    out: Path = Path("results")                       # where report.json, report.md and report/ figures go
+
+
+def main(opts: ReportOptions) -> int:
     try:
-        report = build(a.results, a.calibration, a.out)
+        report = build(opts.results, opts.calibration, opts.out)
     except (FileNotFoundError, json.JSONDecodeError, KeyError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        raise UsageError(str(e)) from None
     print(json.dumps({task: sorted(rows) for task, rows in report.items()}, sort_keys=True))
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+COMMAND = Command(__doc__, (ReportOptions,), main)

@@ -69,7 +69,6 @@ modes use the <NULL> caption, so "visual" is always the first N rows of "multimo
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch

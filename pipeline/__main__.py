@@ -6,6 +6,7 @@ Exit codes: 0 success; 2 bad arguments or unreadable input (the message says whi
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -34,6 +35,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--cameras", default=None, metavar="SET|x,y,...",
                    help="camera set (sample, claims) or comma list of cameras; default: sample")
     _common(p, part=False)
+
+    p = sub.add_parser("proxy-grasp", help="an evaluation proxy: cluttered bins in the ARC suction-grasping layout")
+    p.add_argument("--n-train", type=int, default=48, help="training images (default %(default)s)")
+    p.add_argument("--n-test", type=int, default=16, help="test images (default %(default)s)")
+    q = sub.add_parser("proxy-refer", help="an evaluation proxy: tabletop sequences in the OCID-Ref layout")
+    q.add_argument("--sequences", type=int, default=12,
+                   help="tabletop sequences, split whole into train/val/test; at least 3 (default %(default)s)")
+    for p in (p, q):
+        p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
+        p.add_argument("--seed", type=int, default=0, help="seed of every scene (default %(default)s)")
+        _common(p, part=False)
 
     p = sub.add_parser("ingest", help="labels + probe every video -> clips.parquet, rejects.parquet")
     p.add_argument("--root", type=Path, required=True, help="dataset root (20BN or reference layout)")
@@ -102,6 +114,14 @@ def run(a: argparse.Namespace) -> None:
         print(f"sample: {s['clips']} clips ({s['splits']}), {len(s['tasks'])} tasks, {len(s['cameras'])} cameras, "
               f"{len(s['templates'])} templates, {s['frames']} frames, {s['megabytes']} MB in {s['seconds']} s "
               f"-> {s['out']}")
+    elif a.stage == "proxy-grasp":
+        from .proxies.grasp import generate
+        print(json.dumps(generate(a.out, n_train=a.n_train, n_test=a.n_test, seed=a.seed, workers=a.workers),
+                         sort_keys=True, default=str))
+    elif a.stage == "proxy-refer":
+        from .proxies.refer import generate
+        print(json.dumps(generate(a.out, sequences=a.sequences, seed=a.seed, workers=a.workers), sort_keys=True,
+                         default=str))
     elif a.stage == "ingest":
         from .ingest import ingest
         from .parts import Part

@@ -22,7 +22,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .io import clear_stale_tmp, read_parquet, write_parquet
-from .manifest import clips_path, decode_rejects_path, frames_path, index_dir, schema_record
+from .manifest import clips_path, frames_path, index_dir, schema_record
 from .parts import Part, parallel_map
 from .progress import progress
 from .sampling import MODES, quintets

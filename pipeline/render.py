@@ -1,5 +1,5 @@
 """Headless MuJoCo rendering, tuned for software GL, for the pretraining sample (`pipeline.sample`: RGB
-of Meta-World's fixed cameras and of extra orbit views) and the evaluation proxies (`eval.data`: RGB,
+of Meta-World's fixed cameras and of extra orbit views) and the evaluation proxies (`pipeline.proxies`: RGB,
 metric depth and per-geom segmentation).
 
 MuJoCo picks its GL backend when it is first imported, so ``MUJOCO_GL`` defaults to ``egl`` here

@@ -160,7 +160,7 @@ def test_run_sh_end_to_end_at_toy_size(tmp_path):
         shutil.copytree(ROOT / rel, repo / rel)
     src = _claims_like(tmp_path / "src", 12)
     env = {**os.environ, "PYTHONPATH": str(repo)}
-    subprocess.run([sys.executable, "-m", "eval.data", "refer", "--out", str(tmp_path / "refer"), "--sequences", "3",
+    subprocess.run([sys.executable, "-m", "pipeline", "proxy-refer", "--out", str(tmp_path / "refer"), "--sequences", "3",
                     "--seed", "0"], cwd=repo, env=env, check=True, capture_output=True)
     subprocess.run([sys.executable, "experiments/claims-gpu/pack.py", "--from", str(src), "--refer",
                     str(tmp_path / "refer"), "--clips", "12"], cwd=repo, env=env, check=True, capture_output=True)

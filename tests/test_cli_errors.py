@@ -49,7 +49,7 @@ def cases(tmp, built, export):
                                    "--out", str(tmp / "e2")], str(missing)),
         "claims: no runs": (["experiments.claims", "--runs", str(missing), "--results", str(missing), "--out", str(tmp / "c")],
                             "metrics.csv"),
-        "demos: not a pickle": (["eval.control.demos", "convert", str(REPO / "README.md"), str(tmp / "d.npz")],
+        "demos: not a pickle": (["eval", "convert-demos", str(REPO / "README.md"), str(tmp / "d.npz")],
                                 "README.md"),
     }
 

@@ -9,19 +9,11 @@ import pytest
 # (module, argv its main is given): argv picks a task where the parser depends on it.
 ENTRY_POINTS = [
     ("pipeline.__main__", []),
-    ("eval.__main__", []),
-    ("eval.calibrate", ["grasp"]),
-    ("eval.calibrate", ["refer"]),
     ("experiments.claims.__main__", []),
-    ("eval.control.cli", []),
-    ("eval.control.demos.__main__", []),
-    ("eval.control.verify", []),
-    ("eval.curves", []),
-    ("eval.data.__main__", []),
-    ("eval.imitate.cli", []),
-    ("eval.intent.cli", []),
-    ("eval.report", []),
 ]
+# `python -m eval TASK`: one parser per task (eval/cli.py), calibrate once per calibrated task
+EVAL_TASKS = [["grasp"], ["refer"], ["control"], ["imitate"], ["intent"], ["calibrate", "grasp"],
+              ["calibrate", "refer"], ["report"], ["curves"], ["convert-demos"], ["verify-experts"]]
 
 
 class Captured(Exception):
@@ -62,6 +54,20 @@ def test_every_flag_has_help(monkeypatch, module, argv):
     missing = without_help(parser)
     assert not missing, f"{module}: flags without help: {', '.join(missing)}"
     parser.format_help()            # every help text formats (a stray % would raise here)
+
+
+@pytest.mark.parametrize("argv", EVAL_TASKS, ids=" ".join)
+def test_every_eval_option_has_help_and_a_default(argv):
+    from eval.cli import TASKS, make_parser
+    assert set(TASKS) == {a[0] for a in EVAL_TASKS}
+    parser = make_parser(argv[0], argv[1:])[0]
+    missing = without_help(parser)
+    assert not missing, f"eval {argv[0]}: flags without help: {', '.join(missing)}"
+    parser.format_help()
+    formatter = parser._get_formatter()
+    for action in parser._actions:
+        if action.option_strings and action.dest not in ("help", "config", "print_config") and not action.required:
+            assert "default:" in formatter._get_help_string(action), f"eval {argv[0]} {action.option_strings[0]}"
 
 
 def test_the_check_sees_a_missing_help():

@@ -1,7 +1,8 @@
 """The loss curves `dvc plots` overlays: one long file per term, a line per model, bytes from the logs alone."""
 import csv
 
-from eval.curves import main, terms, write_curves
+from eval.cli import main as eval_main
+from eval.curves import terms, write_curves
 
 HEADER = "epoch,step,train/loss_epoch,train/loss_step,train/lr,train/recon_step,val/loss,val/recon\n"
 
@@ -38,8 +39,8 @@ def test_one_file_per_term_with_every_model(tmp_path):
 
 def test_bad_logs_exit_2_naming_the_file(tmp_path, capsys):
     (tmp_path / "logs").mkdir()
-    assert main(["--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "c")]) == 2
+    assert eval_main(["curves", "--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "c")]) == 2
     assert "no training logs" in capsys.readouterr().err
     (tmp_path / "logs" / "x.csv").write_text("a,b\n1,2\n")
-    assert main(["--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "c")]) == 2
+    assert eval_main(["curves", "--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "c")]) == 2
     assert "x.csv" in capsys.readouterr().err

@@ -89,7 +89,7 @@ def test_repro_twice_and_switch_dataset(project):
     # the 2 head seeds of each grasp/refer stage in-process: a worker pool's start-up costs more than tiny seeds
     # (the same bytes on any worker count: test_eval_harness); data and proxy stages keep 2 workers
     heads = "--workers ${workers} --cache ${evaluate.cache}"
-    assert text.count(heads) == 4
+    assert text.count(heads) == 2       # evaluate's (evaluate-released merges it) and baseline-grasp's (baseline-refer's)
     stages.write_text(text.replace(heads, "--workers 1 --cache ${evaluate.cache}"))
     commit(work, "code")
     dvc = (sys.executable, "-m", "dvc")

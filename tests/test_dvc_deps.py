@@ -5,7 +5,7 @@ A stage's imports are what a fresh interpreter holds after importing the command
 without running its main (forked from one that preloaded only numpy and torch, for speed), plus the
 imports written inside functions, since the CLIs import a subcommand's code only when it runs: those
 are followed statically, keeping only the branch of an `if x == "<word>"` chain that the command's
-own subcommand words select, and a CLI's `SUBCOMMANDS` table is followed for its subcommand.
+own subcommand words select, and a CLI's `SUBCOMMANDS` (or `TASKS`) table is followed for its subcommand.
 """
 from __future__ import annotations
 
@@ -190,7 +190,7 @@ def probe(entry):
         sys.modules[spec.name] = main
         spec.loader.exec_module(main)
     todo = {n for n, m in list(sys.modules.items()) if repo_file(m)}
-    table = getattr(main, "SUBCOMMANDS", None)      # a CLI that hands a subcommand to its own module
+    table = getattr(main, "SUBCOMMANDS", getattr(main, "TASKS", None))   # a CLI that hands a subcommand to its module
     if isinstance(table, dict) and entry["words"] and entry["words"][0] in table:
         load(table[entry["words"][0]])
         todo = {n for n, m in list(sys.modules.items()) if repo_file(m)} - {main.__name__}
@@ -318,5 +318,5 @@ def test_subcommand_code_is_found_and_other_subcommands_are_not(stages, imported
     grasp = next(v for k, v in by_name.items() if k.startswith("evaluate@") and k.endswith("-grasp"))
     assert "eval/grasp/task.py" in grasp and not any(f.startswith("eval/refer/") for f in grasp)
     assert "pipeline/ingest.py" in by_name["ingest"] and "pipeline/decode.py" not in by_name["ingest"]
-    assert "eval/control/cli.py" in by_name[next(k for k in by_name if k.startswith("control"))]
+    assert "eval/control/bc.py" in by_name[next(k for k in by_name if k.startswith("control"))]
     assert "eval/featurizer.py" not in by_name["report"]

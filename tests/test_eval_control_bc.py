@@ -14,7 +14,11 @@ import torch  # noqa: E402
 from eval.control import load_demos, write_demos  # noqa: E402
 from eval.control.demos import TAIL_STEPS  # noqa: E402
 from eval.control.bc import ControlConfig, run, train_run  # noqa: E402
-from eval.control.cli import main  # noqa: E402
+from eval.cli import main as eval_main  # noqa: E402
+
+
+def main(argv):
+    return eval_main(["control", *argv])
 from eval.control.envs import make_env  # noqa: E402
 from eval.control.inputs import ORACLE, ImageInput, center_crop, frame_input  # noqa: E402
 from eval.control.policy import BCPolicy  # noqa: E402

@@ -9,7 +9,11 @@ import numpy as np
 import pytest
 
 from eval.control.demos import load_demos, read_npz, write_npz
-from eval.control.demos.__main__ import main
+from eval.cli import main as eval_main
+
+
+def main(argv):
+    return eval_main(["convert-demos", *argv[1:]])
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,7 +50,7 @@ def test_the_cli_error_is_one_line_exit_2(tmp_path):
     target = tmp_path / "pwned"
     demo = tmp_path / "evil.pickle"
     demo.write_bytes(pickle.dumps(Payload(target)))
-    p = subprocess.run([sys.executable, "-m", "eval.control.demos", "convert", str(demo), str(tmp_path / "o.npz")],
+    p = subprocess.run([sys.executable, "-m", "eval", "convert-demos", str(demo), str(tmp_path / "o.npz")],
                        cwd=REPO, capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.startswith("error: ") and len(p.stderr.strip().splitlines()) == 1
     assert "forbidden global" in p.stderr and not target.exists()

@@ -138,9 +138,9 @@ def test_malformed_files(tmp_path):
 
 
 def test_verify_experts_and_cli(capsys):
-    from eval.control.verify import main
+    from eval.cli import main as eval_main
 
     assert verify_experts([TASK], episodes=2, seed=0) == {TASK: 1.0}
-    assert main(["--tasks", TASK, "--episodes", "2"]) == 0
+    assert eval_main(["verify-experts", "--tasks", TASK, "--episodes", "2"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] and report["success_rate"] == {TASK: 1.0} and all(report["rendered"].values())

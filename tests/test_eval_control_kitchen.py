@@ -11,7 +11,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")   # before anything imports mujoco
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from eval.control.cli import main  # noqa: E402
+from eval.cli import main as eval_main  # noqa: E402
+
+
+def main(argv):
+    return eval_main(["control", *argv])
 from eval.control.envs import KitchenEnv  # noqa: E402
 
 TASK, CAMERA, RES, STEPS = "microwave", "left_cap", 48, 12

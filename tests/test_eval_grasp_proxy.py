@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 from conftest import tree_bytes
-from eval.data import grasp
+from pipeline.proxies import grasp
 
 N_TRAIN, N_TEST, SEED = 3, 2, 7
 IDS = [f"{i:06d}" for i in range(N_TRAIN + N_TEST)]

@@ -16,7 +16,7 @@ from eval.grasp.task import run as run_grasp
 from eval.heads import SegmentationHead
 from eval.refer.task import ReferConfig
 from eval.refer.task import run as run_refer
-from eval.data import grasp, refer
+from pipeline.proxies import grasp, refer
 
 MODELS = ["v-cond", "v-dual", "v-gen", "v-cond-nolang", "r-mvp", "r-r3m-vit", "r-r3m-rn50", "r-m3ae"]
 TAKES_LANGUAGE = {"v-cond", "v-dual", "v-gen", "r-m3ae"}

@@ -14,7 +14,11 @@ import torch  # noqa: E402
 
 from eval.features import FeatureTable  # noqa: E402
 from eval.featurizer import random_featurizer  # noqa: E402
-from eval.imitate.cli import main  # noqa: E402
+from eval.cli import main as eval_main  # noqa: E402
+
+
+def main(argv):
+    return eval_main(["imitate", *argv])
 from eval.imitate.data import Examples  # noqa: E402
 from eval.imitate.distractors import distracted, sample_distractor  # noqa: E402
 from eval.imitate.inputs import StateOracle, open_sim  # noqa: E402
@@ -141,7 +145,7 @@ def test_language_blind_replaces_every_instruction(tmp_path, monkeypatch, accept
 @pytest.fixture(scope="module")
 def oracle_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("imitate-oracle")
-    args = ["--model", "oracle", "--profile", "sample", "--tasks", *SMALL["tasks"], "--seeds", str(SEEDS),
+    args = ["--model", "oracle", "--profile", "sample", "--tasks", *SMALL["tasks"], "--seeds", *map(str, range(SEEDS)),
             "--demos-per-task", str(SMALL["demos_per_task"]), "--episodes", str(SMALL["episodes"]),
             "--steps", str(SMALL["steps"]), "--batch-size", str(SMALL["batch_size"]),
             "--resolution", str(SMALL["resolution"]), "--cache", str(out / "cache"), "--out", str(out)]

@@ -13,7 +13,11 @@ import torch  # noqa: E402
 from PIL import Image  # noqa: E402
 
 import models  # noqa: E402
-from eval.intent.cli import main  # noqa: E402
+from eval.cli import main as eval_main  # noqa: E402
+
+
+def main(argv):
+    return eval_main(["intent", *argv])
 from eval.intent.episodes import Episode, load_episodes  # noqa: E402
 from eval.intent.scorers import OracleScorer, RandomScorer, TimeScorer, adapt, load_scorer  # noqa: E402
 from eval.intent.task import evaluate  # noqa: E402
@@ -140,7 +144,7 @@ def _pngs(folder):
 
 def test_cli_writes_metrics_items_details_and_plots(episodes, cache, tmp_path):
     out = tmp_path / "out"
-    argv = ["--model", "oracle,random,time", "--model", "random-v-gen", "--tasks", ",".join(TASKS),
+    argv = ["--model", "oracle,random,time,random-v-gen", "--tasks", *TASKS,
             "--episodes", "1", "--resolution", "32", "--stride", "10", "--cache", str(cache), "--out", str(out)]
     assert main(argv) == 0
     metrics = json.loads((out / "metrics.json").read_text())

@@ -1,17 +1,18 @@
 """`--precision auto` (the sample profile's): bf16 only on CPUs with bf16 instructions."""
-import argparse
-
 import pytest
 import torch
 
 from eval import precision
-from eval.__main__ import add_task_options, task_config
+from eval.cli import UsageError, build
+from eval.driver import head_config
 
 
-def parsed(task: str, *argv: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    add_task_options(p, task)
-    return p.parse_args(list(argv))
+def parsed(task: str, *argv: str):
+    return build(task, ["--model", "m", "--data", "d", *argv])[1][1]
+
+
+def task_config(task: str, cfg):
+    return head_config(task, cfg), None
 
 
 @pytest.mark.parametrize("native, expected", [(True, "bf16"), (False, "fp32")])
@@ -43,5 +44,5 @@ def test_explicit_precision_wins(monkeypatch, native):
 def test_unknown_precision_is_refused():
     with pytest.raises(ValueError, match="fp16"):
         precision.resolve("fp16")
-    with pytest.raises(SystemExit):
+    with pytest.raises(UsageError, match="fp16"):
         parsed("grasp", "--precision", "fp16")

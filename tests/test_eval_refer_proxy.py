@@ -1,4 +1,4 @@
-"""The MuJoCo OCID-Ref proxy (`eval.data.refer`, with `.tabletop` and `.expressions`): OCID-Ref's record
+"""The MuJoCo OCID-Ref proxy (`pipeline.proxies.refer`, with `.tabletop` and `.expressions`): OCID-Ref's record
 format and layout, boxes tight on the segmentation, every sentence picking out one object by a check
 written here independently of the generator's, byte-identical reruns, and sequence-disjoint splits
 with every clutter level in val/test."""
@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 from conftest import tree_bytes
-from eval.data import expressions as E, refer as R, tabletop as T
+from pipeline.proxies import expressions as E, refer as R, tabletop as T
 
 SEQUENCES, SEED = 3, 3
 FIELDS = {"seq_id", "scene_id", "take_id", "scene_path", "sequence_path", "sub_dataset", "instance_id",

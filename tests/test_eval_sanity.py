@@ -8,7 +8,7 @@ import json
 import pytest
 
 from eval.__main__ import main as eval_main
-from eval.data import grasp, refer
+from pipeline.proxies import grasp, refer
 
 pytestmark = pytest.mark.slow
 

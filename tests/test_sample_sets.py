@@ -12,6 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")   # before anything imports mujoco
 
 import av  # noqa: E402
 import pytest  # noqa: E402
+import yaml  # noqa: E402
 
 from pipeline.__main__ import main  # noqa: E402
 from pipeline.sample import CAMERA_SETS, CAMERAS, CAPTIONS, TASK_SETS, TASKS, VIDEO_DIR, listing_path  # noqa: E402
@@ -26,7 +27,8 @@ def evaluation_tasks_and_cameras() -> tuple[set[str], set[str]]:
     from eval.imitate import credit, scenes
     from eval.imitate import task as imitate_task
     from eval.imitate import tasks as imitate_tasks
-    from eval.intent import cli as intent_cli
+    from eval.cli import PROFILES
+    from eval.intent import task as intent_cli
     from eval.intent import episodes as intent_episodes
 
     control = bc.ControlConfig()
@@ -36,9 +38,10 @@ def evaluation_tasks_and_cameras() -> tuple[set[str], set[str]]:
     cameras = {*demos.DEFAULT_CAMERAS, *control.cameras, imitate_task.ImitateConfig().camera,
                intent_cli.IntentConfig().camera,
                inspect.signature(intent_episodes.load_episodes).parameters["camera"].default}
-    for profile in bc.PROFILES.values():
-        tasks |= set(profile.get("tasks", ()))
-        cameras |= set(profile.get("cameras", ()))
+    for path in PROFILES.glob("*.yaml"):          # every profile's tasks and cameras, of every evaluation
+        for section in (yaml.safe_load(path.read_text()) or {}).values():
+            tasks |= set(section.get("tasks", ()))
+            cameras |= set(section.get("cameras", ())) | ({section["camera"]} if "camera" in section else set())
     return tasks, cameras
 
 
@@ -115,7 +118,7 @@ def test_rolled_camera_table_matches_the_poses():
     import mujoco
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
-    from pipeline.sample.render import ORBIT_CAMERAS, ROLLED_CAMERAS, is_rolled
+    from pipeline.render import ORBIT_CAMERAS, ROLLED_CAMERAS, is_rolled
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -2,9 +2,9 @@
 
 ``demos.py`` rolls out the scripted experts on seeded random resets and writes R3M's demo pickles
 (``<root>/<camera>/<task>.pickle``) so the BC harness reads the same format as R3M's released data;
-``verify.py`` (``python -m eval.control.verify``) prints the experts' success rates as JSON;
+``verify.py`` (``python -m eval verify-experts``) prints the experts' success rates as JSON;
 ``bc.py`` runs R3M's behaviour-cloning protocol (``policy.py``, ``inputs.py``, ``envs.py``,
-``rollout.py``) and ``cli.py`` is ``python -m eval control``.
+``rollout.py``; ``python -m eval control``).
 """
 import os
 

@@ -18,19 +18,30 @@ floor(frames / 32) minibatches, evaluating at the end of an epoch that crosses a
 period, where here evaluations fall exactly on the multiples; every evaluation of a run uses the same
 held-out episodes, and an episode succeeds as a demo is cut (see `rollout`). Success rates are
 fractions, not percentages.
+
+`python -m eval control --model M` (label the numbers "Meta-World v3 proxy"): the paper profile's
+5 tasks x 2 cameras x 3 demo counts x 3 seeds take days per model on a CPU; `--profile sample` runs
+in minutes. `--env kitchen` is gymnasium-robotics' FrankaKitchen-v1 (tasks such as microwave, cameras
+default/left_cap/right_cap) from user-supplied demos. Writes metrics.json (`success`, `final_success`:
+{"mean", "ci95", "n"}), details.json (every run's curve, the config), items.json (per-episode
+successes for paired comparisons) and timings.json; exit status 2 on missing simulators or unusable demos.
 """
 from __future__ import annotations
 
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .. import stats
+from ..cli import Command, UsageError
+from ..driver import RunOptions, begin, featurizer, finish, log
 from ..features import cache_root
 from .demos import DEFAULT_TASKS, load_demos, write_demos
 from .envs import make_env
@@ -41,35 +52,28 @@ from .rollout import evaluate, held_out_seeds
 
 @dataclass
 class ControlConfig:
-    env: str = "metaworld"
-    tasks: tuple[str, ...] = DEFAULT_TASKS
-    cameras: tuple[str, ...] = ("corner", "corner4")     # left and right, as R3M's *_cap2 pair
-    demos_per_task: tuple[int, ...] = (5, 10, 25)
-    seeds: tuple[int, ...] = (0, 1, 2)
-    steps: int = 20_000
-    eval_every: int = 5_000           # paper l.976; R3M's code evaluates every 1,000
-    episodes: int = 50
-    horizon: int = 500
-    resolution: int = 256
-    batch_size: int = 32
-    lr: float = 1e-3
-    hidden: tuple[int, ...] = (256, 256)
+    env: Literal["metaworld", "kitchen"] = "metaworld"   # Meta-World v3, or FrankaKitchen-v1 (user-supplied demos)
+    tasks: tuple[str, ...] = DEFAULT_TASKS               # tasks to run (paper: R3M's five Meta-World tasks)
+    cameras: tuple[str, ...] = ("corner", "corner4")     # cameras, left and right as R3M's *_cap2 pair
+    demos_per_task: tuple[int, ...] = (5, 10, 25)        # demo counts, one run each (paper: 5 10 25)
+    seeds: tuple[int, ...] = (0, 1, 2)   # run seeds: policy initialisation, minibatches, held-out episodes
+    steps: int = 20_000               # BC training steps per run (paper: 20000)
+    eval_every: int = 5_000           # training steps between held-out evaluations (paper l.976; R3M's code: 1000)
+    episodes: int = 50                # held-out episodes per evaluation (paper: 50)
+    horizon: int = 500                # most env steps per episode (paper: 500)
+    resolution: int = 256             # rendered frame side in px, demos included (paper: 256)
+    batch_size: int = 32              # BC minibatch size (paper: 32)
+    lr: float = 1e-3                  # Adam learning rate (paper: 1e-3)
+    hidden: tuple[int, ...] = (256, 256)   # the policy MLP's hidden widths (R3M: 256 256)
     max_width: int | None = None      # cap on the MAP's width (None: the backbone's)
-    extractor: str = "map"            # map | mean | cls: how the frozen tokens are pooled (paper l.916)
+    extractor: Literal["map", "mean", "cls"] = "map"   # how the frozen tokens are pooled (paper l.916)
     demo_seed: int = 0                # seeds the demos' resets (made once, shared by every run)
     language: bool = False            # the task's instruction to backbones that take language (an ablation)
 
 
-# `sample`: the protocol's shape (seeds x periodic held-out evaluations, best one reported) cut to one
-# task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds, 800 steps evaluated at
-# 400 and 800 on 3 episodes of at most 100 steps at 128 px. A tiny ViT takes ~14 ms a training step
-# and ~18 ms a rollout step on 2 cores (~65 s a model; the oracle ~15 s).
-PROFILES = {
-    "paper": {},
-    "sample": dict(tasks=("button-press-topdown",), cameras=("corner",), demos_per_task=(5,),
-                   seeds=(0, 1, 2), steps=800, eval_every=400, episodes=3, horizon=100, resolution=128,
-                   max_width=384),
-}
+@dataclass(kw_only=True)
+class ControlOptions(RunOptions):
+    demos: Path | None = None         # demo folder, <demos>/<camera>/<task>.pickle (default: one in the cache)
 
 
 def demo_root(cfg: ControlConfig, demos: str | Path | None, cache=None) -> Path:
@@ -211,5 +215,20 @@ def summarize(runs: list[dict]) -> dict:
             "ms_per_rollout_step": statistics.fmean(e["ms_per_step"] for e in evaluations)}
 
 
-def profile(name: str, **overrides) -> ControlConfig:
-    return replace(ControlConfig(), **{**PROFILES[name], **overrides})
+def main(opts: ControlOptions, cfg: ControlConfig) -> int:
+    """`python -m eval control`: every run, results written under `--out`."""
+    from .envs import EnvUnavailable
+    from .inputs import ORACLE
+    begin(opts)
+    try:
+        model = ORACLE if opts.model == ORACLE else featurizer(opts.model, cfg.seeds[0])
+        result = run(model, cfg, demos=opts.demos, cache=opts.cache, log=log)
+    except (EnvUnavailable, FileNotFoundError, ValueError) as e:
+        raise UsageError(str(e)) from None
+    result["profile"] = opts.profile
+    items_ = result.pop("items")
+    result["metrics"] = metrics = {name: stats.summarize_values(m["values"]) for name, m in items_["metrics"].items()}
+    return finish(result, opts.out or Path("results/eval/control") / str(result["model"]), metrics, items_)
+
+
+COMMAND = Command(__doc__, (ControlOptions, ControlConfig), main)

@@ -13,8 +13,10 @@ same metric, seeds and interval.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import asdict, dataclass, replace
+from typing import Literal
 
 import torch
 import torch.nn as nn
@@ -24,6 +26,8 @@ from .. import stats
 from ..baselines import Baseline, grasp_logits
 from ..features import cache_root, features, standardized
 from ..featurizer import GRASP_PROMPT
+from ..cli import Command
+from ..driver import HeadOptions, run_heads
 from ..fit import COLLAPSED, FitConfig, fit, predict, prediction_spread
 from ..heads import Adapter, Pooler, SegmentationHead
 from ..seeds import map_seeds
@@ -36,13 +40,13 @@ SEED_STRIDE = 1000
 
 @dataclass
 class GraspConfig(FitConfig):
-    epochs: int = 50
-    batch_size: int = 64
-    folds: int = 5
-    n_val: int | None = None        # None: 170 (the reference) if the split allows (fold_size)
-    n_latents: int = 25
-    reference_compat: bool = False  # the authors' softmax axis and blur (see metrics.py)
-    select_epoch: str = "p99"       # the validation metric that picks each fold's epoch ("loss": lowest)
+    epochs: int = 50                # training epochs of each head
+    batch_size: int = 64            # head training batch size
+    folds: int = 5                  # cross-validation folds (the reference: 5)
+    n_val: int | None = None        # validation images per fold (None: 170, the reference's, if the split allows)
+    n_latents: int = 25             # MAP latents, a 5 x 5 grid for the SETR-PUP decoder
+    reference_compat: bool = False  # the authors' softmax axis and blur in the metric (see metrics.py)
+    select_epoch: Literal["p99", "p95", "p90", "top1", "loss"] = "p99"   # validation metric that picks each fold's epoch (loss: lowest)
     route: bool = False             # start the MAP routed to its grid cells (eval/routing.py)
 
 
@@ -173,3 +177,5 @@ def run(model, data_root, cfg: GraspConfig | None = None, cache=None, log=print,
         "seconds": {"features": round(t_feat - t0, 2), "heads": round(t_end - t_feat, 2), "total": round(t_end - t0, 2)},
     }
 
+
+COMMAND = Command(__doc__, (HeadOptions, GraspConfig), functools.partial(run_heads, "grasp", run))

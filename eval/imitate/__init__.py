@@ -4,7 +4,7 @@
 episode with partial credit; ``scenes.py`` resets the tasks of a shared scene to one initial state;
 ``which_task.py`` scores an episode under its scene partners too; ``tasks.py`` lists the tasks and
 loads their instructions.
-The harness (``python -m eval imitate``, ``cli.py``): ``data.py`` records keyframe demos and cuts
+The harness (``python -m eval imitate``): ``data.py`` records keyframe demos and cuts
 training examples, ``policy.py`` is the waypoint policy, ``inputs.py`` feeds a featurizer from the
 live simulation (and holds the state oracle), ``distractors.py`` makes the distractor split's visual
 changes, ``rollout.py`` runs one scored episode and ``task.py`` trains and evaluates.

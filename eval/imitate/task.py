@@ -14,6 +14,13 @@ the camera sees and the two tasks of a scene see the same distractors.
 `language_blind` is the language ablation: every instruction, in training and evaluation, is
 replaced by the empty string, both where the backbone takes language (V-Cond gets "") and in the
 language pathway of vision-only backbones; the tasks of a scene then look identical to the policy.
+
+`python -m eval imitate --model M` (a simulated stand-in for the paper's real-robot study, paper
+l.412): scored with partial credit (0.25 per milestone); `which_task` says whether an episode did the
+instructed task rather than its same-scene partner (chance 0.5; the oracle's is 1.0, a
+language-blind run's 0.5 by construction). Writes metrics.json ({"credit", "success", "which_task",
+"distractor_credit", "distractor_success"}, each {"mean", "ci95", "n" = seeds}), items.json
+(per-episode values for paired comparisons), details.json and timings.json.
 """
 from __future__ import annotations
 
@@ -21,6 +28,8 @@ import contextlib
 import time
 import zlib
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -28,6 +37,8 @@ import torch
 from eval.control import episode_seed
 
 from .. import stats
+from ..cli import Command, UsageError
+from ..driver import RunOptions, begin, featurizer as load_model, finish, log
 from ..features import features
 from ..featurizer import LanguagePathway
 from .data import Examples, examples, keyframe_demos
@@ -47,25 +58,25 @@ METRICS = ("credit", "success", "which_task")    # per clean episode; credit and
 
 @dataclass
 class ImitateConfig:
-    tasks: tuple[str, ...] = DEFAULT_TASKS
-    demos_per_task: int = 25
-    episodes: int = 25                 # per task and split
-    steps: int = 4000                  # Adam steps
-    batch_size: int = 64
-    lr: float = 1e-3
+    tasks: tuple[str, ...] = DEFAULT_TASKS   # tasks to run (default: the two shared scenes' four)
+    demos_per_task: int = 25           # keyframe demos per task (paper: 25)
+    episodes: int = 25                 # evaluation episodes per task and split (paper: 25)
+    steps: int = 4000                  # Adam steps of policy training
+    batch_size: int = 64               # training batch size
+    lr: float = 1e-3                   # Adam learning rate
     per_query: int = 4                 # training instructions drawn per (demo, query)
-    max_keyframes: int = MAX_COUNT
-    resolution: int = 224
-    camera: str = "corner4"
+    max_keyframes: int = MAX_COUNT     # most keyframe queries an episode (paper: 6)
+    resolution: int = 224              # rendered frame side in px (the featurizer resizes to its own)
+    camera: str = "corner4"            # Meta-World camera
     seed: int = 0                      # demos, examples, evaluation episodes, distractors
     seeds: tuple[int, ...] = (0, 1, 2)   # policy seeds: initialisation and minibatches
     hidden: int = 64                   # paper l.980: a 2-layer MLP with d = 64
-    extractor: str = "map"
-    max_width: int | None = None
+    extractor: Literal["map", "mean", "cls"] = "map"   # how the frozen tokens are pooled
+    max_width: int | None = None       # cap on the MAP's width (None: the backbone's)
     language: str = "minilm"           # the language pathway for backbones without language
-    language_blind: bool = False       # every instruction replaced by ""
+    language_blind: bool = False       # every instruction replaced by "" (the language ablation)
     phase: bool = False                # ablation: the keyframe index one-hot in the policy input
-    distractors: bool = True
+    distractors: bool = True           # also evaluate the distractor split
     controller: dict = field(default_factory=dict)   # WaypointController options
 
 
@@ -264,3 +275,21 @@ def run(featurizer, cfg: ImitateConfig | None = None, cache=None, log=print) -> 
                     "train": round(t_train - t_feat, 2), "evaluate": round(t_end - t_train, 2),
                     "total": round(t_end - t0, 2)},
     }
+
+
+def main(opts: RunOptions, cfg: ImitateConfig) -> int:
+    """`python -m eval imitate`: results under `--out` (default results/eval/imitate/<model>[-language-blind])."""
+    from .inputs import StateOracle
+    from .tasks import TASKS
+    begin(opts)
+    if unknown := set(cfg.tasks) - set(TASKS):
+        raise UsageError(f"--tasks {' '.join(sorted(unknown))}: not a task (choose from {', '.join(TASKS)})")
+    model = StateOracle() if opts.model == "oracle" else load_model(opts.model, cfg.seed)
+    result = run(model, cfg, cache=opts.cache, log=log)
+    result["profile"] = opts.profile
+    out = opts.out or Path("results/eval/imitate") / (model.name + ("-language-blind" if cfg.language_blind else ""))
+    items_ = result.pop("items")
+    return finish(result, out, result["metrics"], items_, allow_nan=False)
+
+
+COMMAND = Command(__doc__, (RunOptions, ImitateConfig), main)

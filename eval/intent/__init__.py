@@ -5,7 +5,7 @@ true utterance against its distractors, the true utterance's win rate); ``plots.
 scorer's raw curves as the paper's intent figure does; ``episodes.py`` renders the held-out
 shared-scene expert episodes, ``videos.py`` reads a folder of real videos; ``scorers.py`` puts
 V-Gen, R-R3M, any pairwise score and the baselines behind one ``score()``; ``task.py`` scores
-episodes and writes the results; ``cli.py`` is ``python -m eval intent``. Those import torch and
+episodes and writes the results (``python -m eval intent``). Those import torch and
 MuJoCo, so they are not imported here.
 """
 from .metrics import contrast, spearman, task_progress, true_utterance_win_rate

@@ -13,23 +13,58 @@ n the episodes it counted. `write_results` writes metrics.json = {scorer: {metri
 items.json = {scorer: {"groups": episode names, "metrics": {metric: {"values": [[per episode]]}}}}
 (None where undefined) for paired comparisons between scorers over the same episodes, and
 details.json with everything; seconds go to timings.json.
+
+`python -m eval intent --model A,B,...`: each scorer a checkpoint with a vision-language score (V-Gen,
+R-R3M), `oracle` (ground-truth progress), `random` (noise), `time` (the frame index for every
+utterance: progress without the instruction) or `random-<preset>` (an untrained tiny network). It
+scores held-out Meta-World expert episodes of the shared-scene tasks (eval/imitate/scenes.py), the true
+instruction against its same-scene partner's; `--videos DIR` scores real videos instead
+(<name>.mp4|.webm + <name>.txt, one utterance a line, the true one first: win_rate only). Figures go
+to <out>/plots/scores-<scorer>.png.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from time import perf_counter
+from typing import Literal
 
 import numpy as np
 
 from .. import results, stats
+from ..cli import Command, UsageError
+from ..driver import RunOptions, begin
+from ..imitate.scenes import SCENES
 from .episodes import Episode
 from .metrics import contrast, spearman, true_utterance_win_rate
 from .plots import Panel, plot_score_curves
 
 METRICS = ("spearman", "win_rate", "contrast")
+
+
+@dataclass
+class IntentConfig:
+    tasks: tuple[str, ...] = tuple(t for pair in SCENES.values() for t in pair)   # the shared-scene tasks
+    episodes: int = 10            # held-out episodes per task (R3M's evaluation: 50)
+    seed: int = 0                 # seed of the episodes and the random scorers
+    resolution: int = 224         # rendered frame size (videos: short side)
+    stride: int = 5               # env steps between frames: every 5th is 16 frames a second
+    camera: str = "corner"        # Meta-World camera
+    utterances: Literal["heldout", "caption"] = "heldout"   # candidates: held-out imitation instructions or Sth-Sth-style captions
+    video_frames: int = 32        # frames taken from each real video
+    plots: int = 6                # episodes in the figures
+
+
+@dataclass(kw_only=True)
+class IntentOptions(RunOptions):
+    videos: Path | None = None    # score this folder of real videos instead of the expert episodes
+    device: str = "cpu"           # torch device the scorers run on
+
+
 INTERVAL = (f"percentile bootstrap ({stats.REPLICATES} replicates) over episodes "
             "(eval.stats.summarize_values); n = episodes counted")
 
@@ -130,3 +165,35 @@ def write_results(out: Path, result: dict) -> dict:
                      "metrics": {k: {"values": [[r[k] for r in m["episodes"]]]} for k in METRICS}}
              for label, m in models.items()}
     return results.write_results(out, result, metrics, allow_nan=False, extra={"items.json": items})
+
+
+def main(opts: IntentOptions, cfg: IntentConfig) -> int:
+    """`python -m eval intent`: results under `--out` (default results/eval/intent/<scorers>)."""
+    from .episodes import load_episodes
+    from .scorers import load_scorer
+    from .videos import load_videos
+    begin(opts)
+    names = [m for m in opts.model.split(",") if m]
+    if opts.videos and "oracle" in names:
+        raise UsageError("the oracle needs ground-truth progress; real videos have none")
+    start = perf_counter()
+    try:
+        scorers = [load_scorer(m, cfg.seed, opts.device) for m in names]
+        if opts.videos:
+            episodes = load_videos(opts.videos, cfg.video_frames, cfg.resolution)
+        else:
+            episodes = load_episodes(cfg.tasks, cfg.episodes, cfg.seed, cfg.resolution, cfg.stride, cfg.camera,
+                                     cfg.utterances, cache=opts.cache)
+    except (ValueError, FileNotFoundError) as e:
+        raise UsageError(str(e)) from None
+    loaded = perf_counter() - start
+    out = opts.out or Path("results/eval/intent") / "+".join(s.name for s in scorers)
+    result = evaluate(scorers, episodes, out / "plots", cfg.plots)
+    result.update(task="intent", profile=opts.profile, source=str(opts.videos) if opts.videos else "episodes",
+                  models_given=names, config=asdict(cfg),
+                  seconds={"load": round(loaded, 3), "total": round(perf_counter() - start, 3)})
+    print(json.dumps(write_results(out, result), sort_keys=True))
+    return 0
+
+
+COMMAND = Command(__doc__, (IntentOptions, IntentConfig), main)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import asdict, dataclass, replace
+from typing import Literal
 
 import torch
 import torch.nn as nn
@@ -21,6 +22,8 @@ from .. import stats
 from ..baselines import Baseline, refer_boxes
 from ..features import features, standardized
 from ..featurizer import LanguagePathway
+from ..cli import Command
+from ..driver import HeadOptions, run_heads
 from ..fit import COLLAPSED, FitConfig, fit, predict, prediction_spread
 from ..heads import Adapter, BoxHead, Pooler
 from ..seeds import map_seeds
@@ -34,7 +37,7 @@ SEED_STRIDE = 1000
 @dataclass
 class ReferConfig(FitConfig):       # the reference's 10 epochs of batch 512
     language: str = "minilm"        # the language pathway for backbones without language
-    fusion: str = "concat"          # how it meets the visual vector: concat (paper l.972) | tokens
+    fusion: Literal["concat", "tokens"] = "concat"   # vision-only backbones: sentence vector after pooling (paper l.972) or text tokens before
     box_norm: bool = False          # predict offsets in training-box standard deviations (eval/heads.BoxHead)
 
 
@@ -178,3 +181,6 @@ def run(model, data_root, cfg: ReferConfig | None = None, cache=None, log=print,
         "items": {"groups": sp.groups, "metrics": {name: {"num": c[0], "den": c[1]} for name, c in counts.items()}},
         "seconds": {"features": round(t_feat - t0, 2), "heads": round(t_end - t_feat, 2), "total": round(t_end - t0, 2)},
     }
+
+
+COMMAND = Command(__doc__, (HeadOptions, ReferConfig), functools.partial(run_heads, "refer", run))

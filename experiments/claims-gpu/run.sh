@@ -49,8 +49,8 @@ python -m pipeline index --manifests $C/manifests --epochs $EPOCHS --seed $(para
   --mode $(param index mode) --val-clips $(param index val_clips) --workers $WK
 python -m pipeline embed --manifests $C/manifests --language $C/lm --batch-size 64 --threads 1
 stamp data
-python -m eval.data grasp --out $W/eval/grasp "${GRASP[@]}" --seed 0 --workers $WK
-python -m eval.data refer --out $W/eval/refer --sequences $SEQS --seed 0 --workers $WK
+python -m pipeline proxy-grasp --out $W/eval/grasp "${GRASP[@]}" --seed 0 --workers $WK
+python -m pipeline proxy-refer --out $W/eval/refer --sequences $SEQS --seed 0 --workers $WK
 python $P/lm.py check $C/lm --manifests $C/manifests --refer $W/eval/refer
 stamp proxies
 

@@ -163,7 +163,7 @@ def _write_atomic(target: Path, paths: list[dict]) -> Path:
 
 def load_demos(path: str | os.PathLike, n: int | None = None) -> list[dict]:
     """The first n paths of an R3M-format pickle (ours or user-provided; read by `unpickle`, which
-    runs no code) or of its `.npz` conversion (`python -m eval.control.demos convert`), validated.
+    runs no code) or of its `.npz` conversion (`python -m eval convert-demos`), validated.
 
     Only the returned paths are checked (R3M uses the first ``num_demos``); errors name the file and
     the path index. The four required entries come back as numpy arrays, other keys as they are.

@@ -1,8 +1,8 @@
 """A MuJoCo-rendered stand-in for OCID-Ref (referring expressions over the OCID tabletop sequences), on
 disk in OCID-Ref's exact layout, so the referring-expression grounding evaluation runs end to end
 without the real data. This module lays the dataset out: which sequence goes to which split, the
-records and the files; the scenes come from `eval.data.tabletop`, their sentences from
-`eval.data.expressions`.
+records and the files; the scenes come from `pipeline.proxies.tabletop`, their sentences from
+`pipeline.proxies.expressions`.
 
 Files (``out/``), all written atomically, ``proxy.json`` last (its presence marks a complete run; a
 run with other parameters first removes ``OCID-dataset/<sub_dataset>``):
@@ -31,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.data.expressions import describe
-from eval.data.files import MARKER, finished_summary, png
-from eval.data.tabletop import CLUTTER_LEVELS, TAKES, SeenObject, clutter_level, simulate_sequence
-from pipeline.io import write_bytes
-from pipeline.parts import parallel_map
+from .expressions import describe
+from .files import MARKER, finished_summary, png
+from .tabletop import CLUTTER_LEVELS, TAKES, SeenObject, clutter_level, simulate_sequence
+from ..io import json_text, write_bytes
+from ..parts import parallel_map
 
 GENERATOR_VERSION = 2
 SUB_DATASET = "SYN10"
@@ -136,4 +136,4 @@ def _summary(records: dict[str, dict[str, dict]], split_of: dict[int, str], sequ
 
 
 def _json(value) -> bytes:
-    return (json.dumps(value, sort_keys=True, indent=1) + "\n").encode()
+    return json_text(value).encode()

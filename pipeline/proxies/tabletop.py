@@ -1,6 +1,6 @@
-"""The tabletop scenes of the OCID-Ref proxy (`eval.data.refer`): one MuJoCo world per sequence,
+"""The tabletop scenes of the OCID-Ref proxy (`pipeline.proxies.refer`): one MuJoCo world per sequence,
 built, filled and imaged the way OCID was recorded, and what each image shows of its objects (`Take`),
-which is all that `eval.data.expressions` needs to describe them.
+which is all that `pipeline.proxies.expressions` needs to describe them.
 
 Scenes follow OCID's recording protocol: per sequence a fixed camera looks at a tabletop from the
 front at 45 degrees, objects are added one at a time and the scene is imaged after each addition,
@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from pipeline.render import CameraRenderer  # first: it defaults MUJOCO_GL before MuJoCo loads GL
+from ..render import CameraRenderer  # first: it defaults MUJOCO_GL before MuJoCo loads GL
 
 import mujoco  # noqa: E402
 

@@ -40,7 +40,6 @@ same arguments give byte-identical files.
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -49,13 +48,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.render import CameraRenderer, backproject  # first: it defaults MUJOCO_GL before MuJoCo loads GL
+from ..render import CameraRenderer, backproject  # first: it defaults MUJOCO_GL before MuJoCo loads GL
 
 import mujoco  # noqa: E402
 
-from eval.data.files import MARKER, finished_summary, png  # noqa: E402
-from pipeline.io import TMP_MARK, write_bytes  # noqa: E402
-from pipeline.parts import parallel_map  # noqa: E402
+from .files import MARKER, finished_summary, png  # noqa: E402
+from ..io import TMP_MARK, write_bytes, write_json  # noqa: E402
+from ..parts import parallel_map  # noqa: E402
 
 GENERATOR_VERSION = 2
 SUBDIRS = {
@@ -131,7 +130,7 @@ def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, w
     fractions = label_counts / max(1, label_counts.sum())
     label_fraction = {name: round(float(f), 6) for name, f in zip(("negative", "positive", "neutral"), fractions)}
     summary = {"train": n_train, "test": n_test, "redraws": redraws, "label_fraction": label_fraction}
-    write_bytes(marker, (json.dumps({"parameters": parameters, "summary": summary}, indent=2) + "\n").encode())
+    write_json(marker, {"parameters": parameters, "summary": summary}, indent=2, sort_keys=False)
     return summary
 
 

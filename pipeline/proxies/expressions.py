@@ -1,4 +1,4 @@
-"""The referring expressions of the OCID-Ref proxy (`eval.data.refer`): what a person could say to
+"""The referring expressions of the OCID-Ref proxy (`pipeline.proxies.refer`): what a person could say to
 pick out one object of a `Take` (attributes, spatial relations, superlatives), in the phrasings of
 `PHRASINGS`, kept only when the sentence is unambiguous.
 
@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from eval.data.tabletop import TOUCH_STRICT, Item, SeenObject, Take
+from .tabletop import TOUCH_STRICT, Item, SeenObject, Take
 
 EXPRESSIONS_PER_IMAGE = 4
 SIZE_WORDS = {"small": ("small", "little"), "large": ("large", "big")}

@@ -1,0 +1,47 @@
+# The CPU setting for the proxy datasets (`--profile sample`, the default DVC run). Where it leaves
+# the paper's protocol (eval/profiles/paper.yaml), and why:
+# grasp, refer: every backbone fed 224 px (ResNet-50's sample recipe trains at 112); tokens z-scored by
+#   training statistics and projected to one width (64) with 4 MAP heads, so heads have one capacity
+#   whatever the backbone; bf16 autocast where the CPU does bf16 in hardware, fp32 elsewhere.
+grasp:                    # one validation fold (the reference: five); more epochs of smaller batches and a
+  resolution: 224         # higher learning rate (the proxy is ~100x smaller than ARC); the 25-latent MAP
+  width: 64               # started routed to its grid cells (eval/routing.py)
+  map_heads: 4
+  standardize: true
+  precision: auto
+  epochs: 10
+  batch_size: 16
+  lr: 0.003
+  folds: 1
+  route: true
+refer:                    # refer boxes predicted as offsets from the training mean box
+  resolution: 224
+  width: 64
+  map_heads: 4
+  standardize: true
+  precision: auto
+  epochs: 4
+  batch_size: 64
+  box_norm: true
+control:                  # one task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds,
+  tasks: [button-press-topdown]   # 800 steps evaluated at 400 and 800 on 3 episodes of at most 100 steps
+  cameras: [corner]       # at 128 px: ~65 s a tiny ViT on 2 cores, the oracle ~15 s
+  demos_per_task: [5]
+  seeds: [0, 1, 2]
+  steps: 800
+  eval_every: 400
+  episodes: 3
+  horizon: 100
+  resolution: 128
+  max_width: 384
+imitate:                  # 8 demos and 5 episodes (one per held-out instruction) per task, 400 steps of
+  demos_per_task: 8       # batch 32, 96 px renders, up to 5 queries (the scenes' demos have 3-5
+  episodes: 5             # waypoints): about a minute for a tiny ViT on 2 cores
+  steps: 400
+  batch_size: 32
+  resolution: 96
+  max_keyframes: 5
+intent:                   # about a minute on a CPU
+  episodes: 8
+  resolution: 128
+  stride: 4
