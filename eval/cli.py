@@ -106,6 +106,14 @@ def add_options(p: ArgumentParser, cls: type, defaults: dict, positional: tuple[
                            nargs="+" if seq else None, required=required, **kw)
 
 
+def option_names(message: str, positional: tuple[str, ...] = ()) -> str:
+    """jsonargparse's field names in a message as the options a user types (`batch_size` -> `--batch-size`)."""
+    flag = lambda name: name if name in positional else "--" + name.replace("_", "-")  # noqa: E731
+    message = re.sub(r'Parser key "(\w+)"', lambda m: flag(m[1]), message)
+    return re.sub(r"(arguments are required: )(.*)$",
+                  lambda m: m[1] + ", ".join(flag(n.strip()) for n in m[2].split(",")), message)
+
+
 def profile_section(profile: str, task: str) -> dict:
     """The `task` section of a profile: a name under eval/profiles/ or a YAML file's path."""
     path = Path(profile) if profile.endswith((".yaml", ".yml")) else PROFILES / f"{profile}.yaml"
@@ -145,8 +153,8 @@ def build(task: str, argv: list[str]) -> tuple[Command, list]:
     p, cmd, options = make_parser(task, argv)
     try:
         ns = p.parse_args(argv)
-    except Exception as e:                          # jsonargparse's own message, reduced to one line
-        raise UsageError(" ".join(str(e).split())[:400]) from None
+    except Exception as e:                          # jsonargparse's own message, one line, naming the option
+        raise UsageError(option_names(" ".join(str(e).split()), cmd.positional)[:400]) from None
     values = {k: tuple(v) if isinstance(v, list) else v for k, v in vars(ns).items() if k != "config"}
     return cmd, [cls(**{f.name: values[f.name] for f in dataclasses.fields(cls) if f.name in values})
                  for cls in options]
