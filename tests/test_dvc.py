@@ -74,7 +74,7 @@ def test_repro_twice_and_switch_dataset(project):
                episodic__control_args="--tasks button-press-topdown --demos-per-task 2 --steps 20 "
                                       "--eval-every 20 --episodes 1 --resolution 64 --seeds 0 1",
                episodic__imitate_args="--tasks drawer-open drawer-close --demos-per-task 2 --episodes 1 "
-                                      "--steps 20 --resolution 64 --seeds 2",
+                                      "--steps 20 --resolution 64 --seeds 0 1",
                intent__models="runs/v-gen/export,oracle,random,time")
     recipe = work / "train" / "configs" / "r-r3m-vit.yaml"         # 6 training clips: batches of 4
     cfg = yaml.safe_load(recipe.read_text())
