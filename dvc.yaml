@@ -67,7 +67,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
       metrics: ["runs/${item}/metrics.json": {cache: false}]
   curves:                # results/curves/: a long CSV per loss term, every model in it (what `dvc plots show` overlays)
     cmd: python -m eval curves --logs results/train-logs --out results/curves
-    deps: [results/train-logs, eval/curves.py, eval/cli.py, eval/images.py, eval/__init__.py, eval/__main__.py,
+    deps: [results/train-logs, eval/curves.py, eval/cli.py, eval/command.py, eval/images.py, eval/__init__.py, eval/__main__.py,
       pipeline/__init__.py, pipeline/io.py]
     outs: [results/curves: {cache: false}]
   # --- evaluation: proxies in the real formats (not cached: regenerated from their seeds), then every model and baseline
@@ -94,7 +94,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
       --workers ${workers} --cache ${evaluate.cache}
     deps: ["runs/${item.model}/export", "data/eval/${item.task}", "eval/${item.task}", eval/features.py, eval/featurizer.py,
       eval/fit.py, eval/heads.py, eval/routing.py, eval/images.py, eval/stats.py, eval/seeds.py, eval/plugins.py,
-      eval/results.py, eval/precision.py, eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/driver.py, eval/profiles, models,
+      eval/results.py, eval/precision.py, eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models,
       pipeline/language.py, pipeline/language_files.py, pipeline/progress.py, pipeline/__init__.py, pipeline/io.py]
     params: [evaluate.profile, evaluate.seeds]
     outs: ["results/eval/${item.task}/${item.model}${suffix}/details.json": {cache: false},
@@ -112,7 +112,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
         --profile ${evaluate.profile} --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
       deps: ["data/eval/${task}", "eval/${task}", eval/features.py, eval/featurizer.py, eval/fit.py, eval/heads.py,
         eval/routing.py, eval/images.py, eval/stats.py, eval/seeds.py, eval/plugins.py, eval/results.py, eval/precision.py,
-        eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/driver.py, eval/profiles, models, pipeline/language.py,
+        eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models, pipeline/language.py,
         pipeline/language_files.py, pipeline/progress.py, pipeline/__init__.py, pipeline/io.py]
       params: [evaluate.profile, evaluate.seeds]
       outs: ["results/eval/${task}/${item}/details.json": {cache: false},
@@ -130,7 +130,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
       deps: ["data/eval/${item}", "results/eval/${item}/oracle", "results/eval/${item}/random", "eval/${item}",
         eval/calibrate.py, eval/ladder.py, eval/report.py, eval/features.py, eval/featurizer.py, eval/fit.py, eval/heads.py,
         eval/routing.py, eval/images.py, eval/stats.py, eval/seeds.py, eval/plugins.py, eval/results.py, eval/precision.py,
-        eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/driver.py, eval/profiles, models, pipeline/language.py,
+        eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models, pipeline/language.py,
         pipeline/language_files.py, pipeline/progress.py, pipeline/__init__.py, pipeline/io.py]
       params: [evaluate.profile, calibrate]
       outs: ["results/calibration/${item}/details.json": {cache: false},

@@ -30,10 +30,6 @@ class Baseline:
         self.name = self.identity = name
 
 
-def is_baseline(task: str, name: str) -> bool:
-    return name in (GRASP if task == "grasp" else REFER if task == "refer" else ())
-
-
 def grasp_logits(name: str, train_labels: torch.Tensor, n_test: int, seed: int) -> torch.Tensor:
     """3-class logits [n_test, 3, H, W] whose softmax is the baseline's map (the metric then smooths
     and thresholds them exactly as a head's)."""

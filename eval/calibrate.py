@@ -30,11 +30,17 @@ from typing import Literal
 import torch
 
 from . import stats
-from .cli import Command
+from .command import Command
 from .results import write_results
 
 HEADLINE = {"grasp": "top1_pct", "refer": "acc25"}
 BLIND = {"grasp": "prior", "refer": "mean-box"}
+
+
+def head_task(name: str):
+    """The calibrated task's protocol parts (eval/protocol.py)."""
+    from importlib import import_module
+    return import_module(f"eval.{name}.task").TASK
 
 
 def ladder(task: str, data: Path, noise: list[float], seed: int):
@@ -43,14 +49,7 @@ def ladder(task: str, data: Path, noise: list[float], seed: int):
     from .featurizer import random_featurizer
     from .ladder import NoisyFeaturizer, constant
     from .plugins import load_plugin
-    if task == "grasp":
-        from .grasp import data as arc
-        from .oracle import grasp_oracle
-        oracle = grasp_oracle(arc.load(data))
-    else:
-        from .oracle import refer_oracle
-        from .refer import data as ocid
-        oracle = refer_oracle(ocid.load(data), ocid.load_image, ocid.box_to_224)
+    oracle = head_task(task).oracle(data)
     scale = torch.stack(list(oracle.lookup.values())).flatten(0, -2).std(0)
     rungs = [("oracle", 0.0, oracle)]
     rungs += [(f"oracle+noise{s:g}", s, NoisyFeaturizer(oracle, s, scale)) for s in noise]
@@ -110,11 +109,11 @@ class CalibrateOptions:
 
 def main(opts: CalibrateOptions, cfg) -> int:
     """`python -m eval calibrate grasp|refer`: every rung, checks, detectable difference, the figure."""
+    import functools
+
     from .driver import begin, head_config, log, run_task
-    if opts.task == "grasp":
-        from .grasp.task import run as task_run
-    else:
-        from .refer.task import run as task_run
+    from .protocol import run
+    task_run = functools.partial(run, head_task(opts.task))
     begin(opts)
     out = opts.out or Path("results/calibration") / opts.task
     cfg = head_config(opts.task, cfg, opts.workers)
@@ -149,13 +148,11 @@ def main(opts: CalibrateOptions, cfg) -> int:
     return 0
 
 
-def _options(argv: list[str]) -> tuple[type, ...]:
-    """The calibrated task's config: `calibrate grasp` takes grasp's options, `calibrate refer` refer's."""
-    if next((a for a in argv if a in ("grasp", "refer")), "grasp") == "grasp":
-        from .grasp.task import GraspConfig as Config
-    else:
-        from .refer.task import ReferConfig as Config
-    return CalibrateOptions, Config
+def _options(argv: list[str]) -> tuple[tuple[type, ...], tuple[str, ...]]:
+    """The calibrated task's config and profile section: `calibrate grasp` takes grasp's options,
+    `calibrate refer` refer's."""
+    task = next((a for a in argv if a in ("grasp", "refer")), "grasp")
+    return (CalibrateOptions, head_task(task).config), (task,)
 
 
 COMMAND = Command(__doc__, (CalibrateOptions,), main, positional=("task",), choose=_options)

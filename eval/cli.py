@@ -25,12 +25,12 @@ import re
 import sys
 import types
 import typing
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import yaml
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentParser, DefaultHelpFormatter
+
+from .command import Command, UsageError
 
 PROFILES = Path(__file__).with_name("profiles")
 TASKS = {"grasp": "eval.grasp.task", "refer": "eval.refer.task", "control": "eval.control.bc",
@@ -41,22 +41,6 @@ TASKS = {"grasp": "eval.grasp.task", "refer": "eval.refer.task", "control": "eva
 
 class Formatter(argparse.RawDescriptionHelpFormatter, DefaultHelpFormatter):
     """jsonargparse's help (types, defaults) below the task's docstring as written."""
-
-
-class UsageError(ValueError):
-    """Input the user can fix (a model that does not load, data that does not parse): one line, exit 2."""
-
-
-@dataclass(frozen=True)
-class Command:
-    """What a task module gives the CLI: the dataclasses whose fields are its options (or `choose`,
-    which picks them from the command line), the fields taken as positional arguments, and
-    `run(*instances) -> exit status`."""
-    help: str
-    options: tuple[type, ...]
-    run: Callable[..., int]
-    positional: tuple[str, ...] = ()
-    choose: Callable[[list[str]], tuple[type, ...]] | None = None
 
 
 def field_help(cls: type) -> dict[str, str]:
@@ -86,7 +70,7 @@ def add_options(p: ArgumentParser, cls: type, defaults: dict, positional: tuple[
     field's hint, `--x/--no-x` for booleans, one or more values for tuples."""
     hints, helps = typing.get_type_hints(cls), field_help(cls)
     for f in dataclasses.fields(cls):
-        if not f.init or f.name in skip or hints[f.name] is dict:
+        if not f.init or f.name in skip or not f.metadata.get("option", True):
             continue
         skip.add(f.name)
         kind, seq, optional = _plain(hints[f.name])
@@ -123,22 +107,30 @@ def profile_section(profile: str, task: str) -> dict:
     return dict((yaml.safe_load(path.read_text()) or {}).get(task) or {})
 
 
+def profile_named(argv: list[str]) -> str:
+    """The profile `argv` names (`--profile x` or `--profile=x`; default paper), read before the task's
+    parser is built because it sets that parser's defaults."""
+    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False, exit_on_error=False)
+    pre.add_argument("--profile", default="paper")
+    try:
+        return pre.parse_known_args(argv)[0].profile
+    except (argparse.ArgumentError, SystemExit):    # `--profile` without a value: the task's parser says so
+        return "paper"
+
+
 def make_parser(task: str, argv: list[str]) -> tuple[ArgumentParser, Command, tuple[type, ...]]:
     """The task's parser (defaults from the profile `argv` names), its command and option dataclasses."""
     cmd: Command = importlib.import_module(TASKS[task]).COMMAND
-    options = cmd.choose(argv) if cmd.choose else cmd.options
+    options, borrowed = cmd.choose(argv) if cmd.choose else (cmd.options, ())
     names = {f.name for cls in options for f in dataclasses.fields(cls)}
-    profile = next((argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--profile"), "paper") \
-        if "profile" in names else None
-    section = {}
-    if profile is not None:
-        section = profile_section(profile, task)
-        if task == "calibrate":                     # the calibrated task's section, then calibrate's own
-            calibrated = next((a for a in argv if a in ("grasp", "refer")), "grasp")
-            section = {**{k: v for k, v in profile_section(profile, calibrated).items() if k in names}, **section}
-    unknown = set(section) - names
-    if unknown:
-        raise UsageError(f"--profile {profile}: {task} has no option {', '.join(sorted(unknown))}")
+    section, profile = {}, profile_named(argv) if "profile" in names else None
+    if profile is not None:                         # sections borrowed (calibrate: its task's), then the task's own
+        for name in borrowed:
+            section.update({k: v for k, v in profile_section(profile, name).items() if k in names})
+        own = profile_section(profile, task)
+        if unknown := set(own) - names:
+            raise UsageError(f"--profile {profile}: {task} has no option {', '.join(sorted(unknown))}")
+        section.update(own)
     p = ArgumentParser(prog=f"python -m eval {task}", description=cmd.help, exit_on_error=False,
                        formatter_class=Formatter)
     p.add_argument("--config", action=ActionConfigFile, help="a flat YAML of these options (as --print_config writes)")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pipeline.io import write_bytes
 
-from .cli import Command, UsageError
+from .command import Command, UsageError
 
 
 class CurveError(ValueError):

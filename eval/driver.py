@@ -1,12 +1,14 @@
 """What every evaluation shares around its own protocol: the options of a run, resolving `--model` to
 a featurizer or a trivial baseline, and writing the results where DVC reads them.
 
-A task module (eval/grasp/task.py, ...) supplies its config dataclass and `run(model, ...)`; the head
-tasks (grasp, refer) go through `run_heads` whole: model -> cached frozen features -> heads over seeds
--> metrics with intervals -> metrics.json / details.json / items.json / timings.json.
+A task module (eval/grasp/task.py, ...) supplies its config dataclass, its oracle and trivial
+baselines (resolved here, by `resolve`, for every task) and its protocol; the head tasks (grasp,
+refer) run the one protocol of eval/protocol.py through `run_heads`. Every task ends in `finish`:
+metrics.json / details.json / items.json / timings.json.
 """
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from dataclasses import dataclass, replace
@@ -15,9 +17,9 @@ from typing import Literal
 
 import torch
 
-from .cli import UsageError
+from .command import UsageError
 from .images import DataError
-from .precision import resolve
+from .precision import resolve as resolve_precision
 from .results import write_results
 
 
@@ -62,28 +64,30 @@ def featurizer(spec: str, seed: int, resolution: int | None = None, interface: s
         raise UsageError(f"--model {spec}: {e}") from None
 
 
-def head_model(task: str, opts: HeadOptions, seed: int):
+def resolve(spec: str, seed: int, oracle=None, baselines: dict | None = None, load=None):
+    """`--model` as what a task runs: one of its trivial baselines (name -> factory of the seed), its
+    ground-truth `oracle()`, else `load(spec, seed)` (default: a featurizer, `featurizer`)."""
+    if spec in (baselines or {}):
+        return baselines[spec](seed)
+    if spec == "oracle" and oracle is not None:
+        return oracle()
+    return (load or featurizer)(spec, seed)
+
+
+def head_model(task, opts: HeadOptions, seed: int):
     """The featurizer, oracle or trivial baseline (eval/baselines.py) `--model` names for a head task."""
-    from .baselines import Baseline, is_baseline
-    from .oracle import grasp_oracle, refer_oracle
+    from .baselines import Baseline
     from .plugins import is_plugin_spec
     spec = opts.model
-    if opts.interface != "tokens" and (spec in ("oracle", "random") or is_baseline(task, spec) or is_plugin_spec(spec)):
+    if opts.interface != "tokens" and (spec in ("oracle", "random", *task.baselines) or is_plugin_spec(spec)):
         raise UsageError(f"--interface {opts.interface} applies to R-R3M checkpoints, not to --model {spec}")
-    if is_baseline(task, spec):
-        return Baseline(spec)
-    if spec == "oracle":
-        if task == "grasp":
-            from .grasp import data as arc
-            return grasp_oracle(arc.load(opts.data))
-        from .refer import data as ocid
-        return refer_oracle(ocid.load(opts.data), ocid.load_image, ocid.box_to_224)
-    return featurizer(spec, seed, opts.resolution, opts.interface)
+    return resolve(spec, seed, lambda: task.oracle(opts.data), {n: lambda s, n=n: Baseline(n) for n in task.baselines},
+                   lambda spec, seed: featurizer(spec, seed, opts.resolution, opts.interface))
 
 
 def head_config(task: str, cfg, workers: int = 1):
     """`cfg` with its precision resolved for this CPU, checked."""
-    cfg = replace(cfg, precision=resolve(cfg.precision))
+    cfg = replace(cfg, precision=resolve_precision(cfg.precision))
     if cfg.seeds < 1 or workers < 1:
         raise UsageError(f"--seeds and --workers must be >= 1, got {cfg.seeds} and {workers}")
     if task == "grasp" and cfg.extractor in ("mean", "cls"):
@@ -93,8 +97,8 @@ def head_config(task: str, cfg, workers: int = 1):
 
 
 def run_task(run, model, data: Path, cfg, cache, log=log, workers: int = 1) -> dict:
-    """A head task's `run` (eval/grasp/task.py, eval/refer/task.py), a plug-in's failure on the real
-    images reported as a usage error."""
+    """A head task's `run` (eval/protocol.py), a plug-in's failure on the real images reported as a
+    usage error."""
     from .plugins import is_plugin_spec
     try:
         return run(model, data, cfg, cache=cache, log=log, workers=workers)
@@ -104,15 +108,15 @@ def run_task(run, model, data: Path, cfg, cache, log=log, workers: int = 1) -> d
         raise UsageError(f"--model {model.name}: {e}") from None
 
 
-def run_heads(task: str, run, opts: HeadOptions, cfg) -> int:
-    """`python -m eval grasp|refer`: the whole run of the task's `run`, results written under `--out`."""
+def run_heads(task, opts: HeadOptions, cfg) -> int:
+    """`python -m eval grasp|refer`: the protocol run of `task` (eval/protocol.py), results under `--out`."""
+    from .protocol import run
     begin(opts)
-    cfg = head_config(task, cfg, opts.workers)
+    cfg = head_config(task.name, cfg, opts.workers)
     model = head_model(task, opts, cfg.seed)
-    result = run_task(run, model, opts.data, cfg, opts.cache, workers=opts.workers)
+    result = run_task(functools.partial(run, task), model, opts.data, cfg, opts.cache, workers=opts.workers)
     result["profile"] = opts.profile
-    items = result.pop("items")
-    return finish(result, opts.out or default_out(task, model.name), result["metrics"], items)
+    return finish(result, opts.out or default_out(task.name, model.name), result["metrics"], result.pop("items"))
 
 
 def default_out(task: str, name: str) -> Path:

@@ -1,15 +1,16 @@
-"""The one training loop every adapter uses: minibatch AdamW on cached features, validation after
-each epoch, and the state of the best epoch (by a named validation metric) kept for testing.
+"""The one training loop of every head on cached features (grasp and refer adapters, control's BC
+policy, imitate's waypoint policy): `steps` takes minibatches of example ids and yields each update's
+loss; `fit` runs it in epochs with validation after each, keeping the best epoch's state.
 
 Plain PyTorch rather than Lightning: heads train in seconds on cached features, and a loop this
-small is easier to keep bit-reproducible (one generator, seeded from the run's seed, drives the
-shuffling; the head's initialisation is seeded from the same seed before it is built).
+small is easier to keep bit-reproducible (one generator, seeded from the run's seed, draws the
+minibatches; the head's initialisation is seeded from the same seed before it is built).
 """
 from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Literal
 
@@ -63,6 +64,27 @@ def predict(adapter: nn.Module, table: FeatureTable, ids: torch.Tensor, batch_si
     return torch.cat([adapter(*table.batch(ids[i:i + batch_size])) for i in range(0, len(ids), batch_size)])
 
 
+def steps(model: nn.Module, opt: torch.optim.Optimizer, batches: Iterable[torch.Tensor],
+          loss_of: Callable[[torch.Tensor], torch.Tensor], sched=None) -> Iterator[float]:
+    """One optimiser update per minibatch of ids (the model in training mode), yielding its loss;
+    the caller evaluates between updates as its protocol says."""
+    for ids in batches:
+        model.train()
+        loss = loss_of(ids)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if sched is not None:
+            sched.step()
+        yield loss.item()
+
+
+def random_batches(n: int, size: int, count: int, gen: torch.Generator) -> Iterator[torch.Tensor]:
+    """`count` minibatches of `size` ids drawn from range(n) with replacement (R3M's np.random.choice)."""
+    for _ in range(count):
+        yield torch.randint(n, (size,), generator=gen)
+
+
 def fit(adapter: nn.Module, table: FeatureTable, train_ids: torch.Tensor, targets: torch.Tensor,
         loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
         validate: Callable[[nn.Module], dict[str, float]], select: str, cfg: FitConfig,
@@ -72,24 +94,17 @@ def fit(adapter: nn.Module, table: FeatureTable, train_ids: torch.Tensor, target
     gen = torch.Generator().manual_seed(cfg.seed)
     opt = torch.optim.AdamW([p for p in adapter.parameters() if p.requires_grad], lr=cfg.lr,
                             weight_decay=cfg.weight_decay)
-    steps = cfg.epochs * -(-len(train_ids) // cfg.batch_size)
+    total_steps = cfg.epochs * -(-len(train_ids) // cfg.batch_size)
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, (lambda i: 0.5 * (1 + math.cos(math.pi * i / steps))) if cfg.schedule == "cosine" else (lambda i: 1.0))
+        opt, (lambda i: 0.5 * (1 + math.cos(math.pi * i / total_steps))) if cfg.schedule == "cosine" else (lambda i: 1.0))
     best, best_epoch, best_state, history = None, 0, None, []
     for epoch in range(1, cfg.epochs + 1):
-        adapter.train()
         order = train_ids[torch.randperm(len(train_ids), generator=gen)]
-        total, seen = 0.0, 0
-        for i in range(0, len(order), cfg.batch_size):
-            ids = order[i:i + cfg.batch_size]
-            loss = loss_fn(adapter(*table.batch(ids)), targets[ids])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            total, seen = total + loss.item() * len(ids), seen + len(ids)
+        batches = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
+        losses = steps(adapter, opt, batches, lambda ids: loss_fn(adapter(*table.batch(ids)), targets[ids]), sched)
+        total = sum(loss * len(ids) for loss, ids in zip(losses, batches))
         metrics = validate(adapter)
-        history.append({"epoch": epoch, "train_loss": total / max(seen, 1), **metrics})
+        history.append({"epoch": epoch, "train_loss": total / max(len(order), 1), **metrics})
         score = metrics[select]
         if best is None or (score > best if maximize else score < best):
             best, best_epoch, best_state = score, epoch, copy.deepcopy(adapter.state_dict())

@@ -19,7 +19,7 @@ import numpy as np
 from pipeline.io import atomic_output, write_bytes, write_json
 
 from . import stats
-from .cli import Command, UsageError
+from .command import Command, UsageError
 
 TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
          "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"]),

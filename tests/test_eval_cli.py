@@ -60,3 +60,22 @@ def test_every_profile_section_names_a_task_and_its_options():
             assert task in TASKS, (path.name, task)
             build(task, [*NEEDS[task], "--profile", path.stem])     # raises on an unknown option
             assert isinstance(section, dict)
+
+
+@pytest.mark.parametrize("task", ["grasp", "calibrate"])
+def test_profile_given_with_an_equals_sign_is_the_same_profile(task):
+    assert resolved(task, [*NEEDS[task], "--profile=sample"]) == resolved(task, [*NEEDS[task], "--profile", "sample"])
+    assert resolved(task, [*NEEDS[task], "--profile=sample"]) != resolved(task, NEEDS[task])
+
+
+def test_calibrate_takes_its_tasks_profile_section_then_its_own():
+    refer = yaml.safe_load((PROFILES / "sample.yaml").read_text())["refer"]
+    opts, cfg = build("calibrate", ["refer", "--data", "d", "--profile", "sample"])[1]
+    assert (opts.task, cfg.epochs, cfg.box_norm) == ("refer", refer["epochs"], refer["box_norm"])
+
+
+def test_head_task_modules_load_without_the_parser():
+    """Worker processes import the task modules to train head seeds: no jsonargparse in them."""
+    code = "import sys, eval.grasp.task, eval.refer.task; print(sorted(m for m in sys.modules if 'jsonargparse' in m))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -40,9 +40,10 @@ import torch
 import torch.nn.functional as F
 
 from .. import stats
-from ..cli import Command, UsageError
-from ..driver import RunOptions, begin, featurizer, finish, log
+from ..command import Command, UsageError
+from ..driver import RunOptions, begin, finish, log, resolve
 from ..features import cache_root
+from ..fit import random_batches, steps
 from .demos import DEFAULT_TASKS, load_demos, write_demos
 from .envs import make_env
 from .inputs import frame_input
@@ -108,26 +109,19 @@ def train_run(frames, env, table, proprio: torch.Tensor, actions: torch.Tensor, 
     policy = BCPolicy(frames.embed_dim, frames.n_heads, env.proprio_dim, actions.shape[1], cfg.hidden,
                       cfg.max_width, cfg.extractor)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
-    gen = torch.Generator().manual_seed(seed)
+    batches = random_batches(n_frames, cfg.batch_size, cfg.steps, torch.Generator().manual_seed(seed))
+    loss_of = lambda ids: F.mse_loss(policy(table.batch(ids)[0], proprio[ids]), actions[ids])  # noqa: E731
     seeds = held_out_seeds(cfg.episodes, seed, exclude)
-    curve, losses, t_train = [], [], 0.0
-    for step in range(1, cfg.steps + 1):
-        t0 = time.perf_counter()
-        policy.train()
-        ids = torch.randint(n_frames, (cfg.batch_size,), generator=gen)
-        vis, _ = table.batch(ids)
-        loss = F.mse_loss(policy(vis, proprio[ids]), actions[ids])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-        t_train += time.perf_counter() - t0
+    curve, losses, t_train, t0 = [], [], 0.0, time.perf_counter()
+    for step, loss in enumerate(steps(policy, opt, batches, loss_of), 1):
+        losses.append(loss)
         if step % cfg.eval_every == 0 or step == cfg.steps:
+            t_train += time.perf_counter() - t0
             result = evaluate(env, frames, policy, seeds, cfg.horizon)
             curve.append({"step": step, "train_loss": statistics.fmean(losses), **result})
             log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, success {result['success']:.2f}, "
                 f"{result['seconds']:.1f} s")
-            losses = []
+            losses, t0 = [], time.perf_counter()
     best = max(range(len(curve)), key=lambda i: curve[i]["success"])    # the first of equal ones
     return {"max_success": curve[best]["success"], "final_success": curve[-1]["success"],
             "best_step": curve[best]["step"], "evaluation_seeds": seeds, "curve": curve,
@@ -221,7 +215,7 @@ def main(opts: ControlOptions, cfg: ControlConfig) -> int:
     from .inputs import ORACLE
     begin(opts)
     try:
-        model = ORACLE if opts.model == ORACLE else featurizer(opts.model, cfg.seeds[0])
+        model = resolve(opts.model, cfg.seeds[0], oracle=lambda: ORACLE)
         result = run(model, cfg, demos=opts.demos, cache=opts.cache, log=log)
     except (EnvUnavailable, FileNotFoundError, ValueError) as e:
         raise UsageError(str(e)) from None

@@ -9,7 +9,7 @@ import json
 import time
 from dataclasses import dataclass
 
-from ..cli import Command
+from ..command import Command
 from .demos import DEFAULT_CAMERAS, DEFAULT_TASKS, generate_demos, verify_experts
 
 

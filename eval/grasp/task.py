@@ -1,41 +1,41 @@
 """Grasp affordance harness: frozen features -> MAP (25 latents, a 5 x 5 grid) -> SETR-PUP -> 80 x 80
 3-class map, with the reference's cross-validation and model selection, repeated over head seeds.
 
-Per head seed s (seed + 1000 s; s = 0 is the reference's single seed): folds (the authors' code: five of
+Per head seed (eval/protocol.py: seed + 1000 s): folds (the authors' code: five of
 170 validation images each) are the sorted train ids, fold k validating on ids[k*n_val:(k+1)*n_val] and
 training on the rest, its head seeded with (seed_s + k). In each fold the epoch with the best validation
 Top-1 % precision ("p99") is kept; the seed's test numbers are those of the fold with the lowest
 validation loss (as the reference's code does; its comment says p99). Each headline metric is reported
 as the mean over seeds with a 95 % interval (`eval/stats.py`) from per-image TP / FP counts.
 
-The trivial baselines (`eval/baselines.py`: prior, chance) skip features and heads and go through the
-same metric, seeds and interval.
+This module gives the head-task protocol (eval/protocol.py) its grasp parts; the trivial baselines
+(`eval/baselines.py`: prior, chance) skip features and heads and go through the same metric, seeds
+and interval.
 """
 from __future__ import annotations
 
 import functools
-import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .. import stats
-from ..baselines import Baseline, grasp_logits
+from .. import protocol
+from ..baselines import GRASP, grasp_logits
+from ..command import Command
+from ..driver import HeadOptions, run_heads
 from ..features import cache_root, features, standardized
 from ..featurizer import GRASP_PROMPT
-from ..cli import Command
-from ..driver import HeadOptions, run_heads
 from ..fit import COLLAPSED, FitConfig, fit, predict, prediction_spread
 from ..heads import Adapter, Pooler, SegmentationHead
-from ..seeds import map_seeds
+from ..oracle import grasp_oracle
+from ..protocol import HeadTask
 from . import data as arc
 from .metrics import IGNORE, LEVELS, PooledPrecision, positive_map
 
 HEADLINE = {"top1_pct": "p99", "top5_pct": "p95", "top10_pct": "p90", "top1": "top1"}   # name -> level
-SEED_STRIDE = 1000
 
 
 @dataclass
@@ -70,6 +70,11 @@ def score(logits: torch.Tensor, labels: torch.Tensor, inside: torch.Tensor, cfg:
     pooled = PooledPrecision()
     pooled.update(positive_map(logits, cfg.reference_compat), labels, None if cfg.reference_compat else inside)
     return pooled
+
+
+def by_headline(scored: PooledPrecision) -> dict:
+    counts = scored.counts()
+    return {name: counts[level] for name, level in HEADLINE.items()}
 
 
 def evaluate(adapter: nn.Module, table, ids: torch.Tensor, labels: torch.Tensor, inside: torch.Tensor,
@@ -110,72 +115,57 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, cfg
     fold, scored = chosen
     return {"seed": seed, "selected_fold": fold["fold"], "test": {k: fold["test"][k] for k in LEVELS},
             "spread": fold["spread"], "collapsed": fold["spread"] < COLLAPSED, "routed": route is not None,
-            "folds": folds, "counts": scored.counts(), "n_val": n_val}
+            "folds": folds, "counts": by_headline(scored), "n_val": n_val}
 
 
-def baseline_seed(baseline: Baseline, ds, labels, inside, n_train: int, n_test: int, cfg: GraspConfig, seed: int) -> dict:
-    test_ids = torch.arange(n_train, n_train + n_test)
-    logits = grasp_logits(baseline.name, ds.train.labels, n_test, seed)
-    scored = score(logits, labels[test_ids], inside[test_ids], cfg)
-    return {"seed": seed, "test": scored.compute(), "counts": scored.counts()}
+class GraspData:
+    """The ARC-layout set under `root`, train then test images in one index space."""
+
+    def __init__(self, root, cache=None):
+        self.ds = ds = arc.load(root, cache=cache_root(cache))
+        self.root, self.digest, self.groups = ds.root, ds.digest, ds.test.ids
+        self.n_train, self.n_test = len(ds.train.ids), len(ds.test.ids)
+        self.labels = torch.cat([ds.train.labels, ds.test.labels])
+        self.inside = torch.cat([ds.train.inside, ds.test.inside])
+        self.about = f"{self.n_train} train / {self.n_test} test images"
 
 
-def run(model, data_root, cfg: GraspConfig | None = None, cache=None, log=print, workers: int = 1) -> dict:
-    """Evaluate a featurizer (or a `Baseline`) on the ARC-layout dataset under `data_root`; head
-    seeds train on `workers` processes (eval/seeds.py: the same bytes for any count)."""
-    cfg = cfg or GraspConfig()
-    t0 = time.perf_counter()
-    ds = arc.load(data_root, cache=cache_root(cache))
-    n_train, n_test = len(ds.train.ids), len(ds.test.ids)
-    labels = torch.cat([ds.train.labels, ds.test.labels])
-    inside = torch.cat([ds.train.inside, ds.test.inside])
-    seeds = [cfg.seed + SEED_STRIDE * s for s in range(cfg.seeds)]
-    info = {}
-    if isinstance(model, Baseline):
-        runs = [baseline_seed(model, ds, labels, inside, n_train, n_test, cfg, s) for s in seeds]
-        t_feat = t0
-    else:
-        images = torch.cat([ds.train.images, ds.test.images])
-        prompt = GRASP_PROMPT if model.accepts_language else None
-        table, path, hit = features("grasp", model, items=len(images), load_item=lambda i: (images[i], prompt),
-                                    index=range(len(images)), texts=None, data_digest=ds.digest,
-                                    preprocessing=f"{arc.PREPROCESSING}|prompt={prompt}", cache=cache,
-                                    precision=cfg.precision)
-        t_feat = time.perf_counter()
-        log(f"grasp: {n_train} train / {n_test} test images, features {tuple(table.tokens.shape)} "
-            f"({'cached' if hit else 'computed'}: {path})")
-        info = {"feature_cache": str(path), "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
-                "grid": list(table.grid) if table.grid else None,
-                "resolution": getattr(model, "resolution", None)}
-        heads = cfg.map_heads or model.n_heads
-        runs = map_seeds(train_seed, [(heads, table, labels, inside, n_train, n_test, cfg, s) for s in seeds], workers)
-        for r in runs:
-            log(f"  seed {r['seed']}: " + "; ".join(f"fold {f['fold']} epoch {f['epoch']} val p99 "
-                                                     f"{f['validation']['p99']:.3f} test p99 {f['test']['p99']:.3f}"
-                                                     for f in r["folds"]))
+def grasp_features(model, data: GraspData, cfg: GraspConfig, cache, pathway):
+    images = torch.cat([data.ds.train.images, data.ds.test.images])
+    prompt = GRASP_PROMPT if model.accepts_language else None
+    table, path, hit = features("grasp", model, items=len(images), load_item=lambda i: (images[i], prompt),
+                                index=range(len(images)), texts=None, data_digest=data.digest,
+                                preprocessing=f"{arc.PREPROCESSING}|prompt={prompt}", cache=cache,
+                                precision=cfg.precision)
+    return table, path, hit, {"grid": list(table.grid) if table.grid else None}
+
+
+def baseline_runs(name: str, data: GraspData, cfg: GraspConfig, seeds: list[int]) -> list[dict]:
+    test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
+    runs = []
+    for seed in seeds:
+        scored = score(grasp_logits(name, data.ds.train.labels, data.n_test, seed), data.labels[test_ids],
+                       data.inside[test_ids], cfg)
+        runs.append({"seed": seed, "test": scored.compute(), "counts": by_headline(scored)})
+    return runs
+
+
+def details(data: GraspData, cfg: GraspConfig, pathway) -> dict:
     chance = PooledPrecision()
-    test_ids = torch.arange(n_train, n_train + n_test)
-    chance.update(torch.zeros(n_test, 80, 80), labels[test_ids], inside[test_ids])
-    counts = {name: ([r["counts"][level][0] for r in runs], [r["counts"][level][1] for r in runs])
-              for name, level in HEADLINE.items()}
-    metrics = {name: stats.summarize(*c) for name, c in counts.items()}
-    for r in runs:
-        r.pop("counts")
-    t_end = time.perf_counter()
-    log(f"grasp {model.name}: " + ", ".join(f"{k} {v['mean']} {v['ci95']}" for k, v in metrics.items()))
-    return {
-        "task": "grasp", "model": model.name, "featurizer": model.identity, "metrics": metrics,
-        "seeds": runs, "seed_t_interval": {name: stats.t_interval([r["test"][HEADLINE[name]] for r in runs])
-                                           for name in HEADLINE},
-        "collapsed": any(r.get("collapsed", False) for r in runs),
-        "chance_precision": chance.chance(), "interval": stats.METHOD,
-        "n_train": n_train, "n_test": n_test, "features": info,
-        "skipped_unlabelled": {"train": ds.train.skipped, "test": ds.test.skipped},
-        "config": asdict(cfg), "selection": {"epoch": f"best validation {cfg.select_epoch}", "fold": "min validation loss"},
-        "data": {"root": str(ds.root), "sha256": ds.digest},
-        "items": {"groups": ds.test.ids, "metrics": {name: {"num": c[0], "den": c[1]} for name, c in counts.items()}},
-        "seconds": {"features": round(t_feat - t0, 2), "heads": round(t_end - t_feat, 2), "total": round(t_end - t0, 2)},
-    }
+    test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
+    chance.update(torch.zeros(data.n_test, 80, 80), data.labels[test_ids], data.inside[test_ids])
+    return {"chance_precision": chance.chance(), "n_train": data.n_train, "n_test": data.n_test,
+            "skipped_unlabelled": {"train": data.ds.train.skipped, "test": data.ds.test.skipped},
+            "selection": {"epoch": f"best validation {cfg.select_epoch}", "fold": "min validation loss"}}
 
 
-COMMAND = Command(__doc__, (HeadOptions, GraspConfig), functools.partial(run_heads, "grasp", run))
+def describe(r: dict) -> str:
+    return "; ".join(f"fold {f['fold']} epoch {f['epoch']} val p99 {f['validation']['p99']:.3f} "
+                     f"test p99 {f['test']['p99']:.3f}" for f in r["folds"])
+
+
+TASK = HeadTask("grasp", GraspConfig, HEADLINE, GraspData, grasp_features,
+                lambda d: (d.labels, d.inside, d.n_train, d.n_test), train_seed, baseline_runs, details, describe,
+                oracle=lambda root: grasp_oracle(arc.load(root)), baselines=GRASP)
+run = functools.partial(protocol.run, TASK)
+COMMAND = Command(__doc__, (HeadOptions, GraspConfig), functools.partial(run_heads, TASK))

@@ -37,9 +37,10 @@ import torch
 from eval.control import episode_seed
 
 from .. import stats
-from ..cli import Command, UsageError
-from ..driver import RunOptions, begin, featurizer as load_model, finish, log
+from ..command import Command, UsageError
+from ..driver import RunOptions, begin, finish, log, resolve
 from ..features import features
+from ..fit import random_batches, steps
 from ..featurizer import LanguagePathway
 from .data import Examples, examples, keyframe_demos
 from .distractors import distracted, sample_distractor
@@ -77,25 +78,16 @@ class ImitateConfig:
     language_blind: bool = False       # every instruction replaced by "" (the language ablation)
     phase: bool = False                # ablation: the keyframe index one-hot in the policy input
     distractors: bool = True           # also evaluate the distractor split
-    controller: dict = field(default_factory=dict)   # WaypointController options
+    controller: dict = field(default_factory=dict, metadata={"option": False})   # WaypointController options
 
 
 def train(policy: WaypointPolicy, table, ex: Examples, cfg: ImitateConfig, seed: int) -> list[float]:
     """Adam on random minibatches (drawn from `seed`) of the cached features; the loss of every step."""
-    gen = torch.Generator().manual_seed(seed)
     delta, gripper = policy.targets(ex.proprio, ex.xyz, ex.gripper)
-    opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
-    policy.train()
-    losses = []
-    for _ in range(cfg.steps):
-        ids = torch.randint(len(ex), (min(cfg.batch_size, len(ex)),), generator=gen)
-        vis, text = table.batch(ids)
-        loss = waypoint_loss(policy(vis, text, ex.proprio[ids], ex.k[ids]), delta[ids], gripper[ids])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-    return losses
+    batches = random_batches(len(ex), min(cfg.batch_size, len(ex)), cfg.steps, torch.Generator().manual_seed(seed))
+    loss_of = lambda ids: waypoint_loss(policy(*table.batch(ids), ex.proprio[ids], ex.k[ids]),  # noqa: E731
+                                        delta[ids], gripper[ids])
+    return list(steps(policy, torch.optim.Adam(policy.parameters(), lr=cfg.lr), batches, loss_of))
 
 
 def extractor(featurizer, cfg: ImitateConfig) -> str:
@@ -284,7 +276,7 @@ def main(opts: RunOptions, cfg: ImitateConfig) -> int:
     begin(opts)
     if unknown := set(cfg.tasks) - set(TASKS):
         raise UsageError(f"--tasks {' '.join(sorted(unknown))}: not a task (choose from {', '.join(TASKS)})")
-    model = StateOracle() if opts.model == "oracle" else load_model(opts.model, cfg.seed)
+    model = resolve(opts.model, cfg.seed, oracle=StateOracle)
     result = run(model, cfg, cache=opts.cache, log=log)
     result["profile"] = opts.profile
     out = opts.out or Path("results/eval/imitate") / (model.name + ("-language-blind" if cfg.language_blind else ""))

@@ -130,15 +130,17 @@ def adapt(model, preprocess: Callable, name: str, device: str | torch.device = "
                      f"score in eval.intent.scorers.PairScorer")
 
 
+BASELINES = {"time": lambda seed: TimeScorer(), "random": RandomScorer}
+
+
 def load_scorer(name_or_path: str, seed: int = 0, device: str | torch.device = "cpu"):
-    """"oracle", "random", "time", "random-<preset>" (e.g. random-v-gen) or anything `models.load` takes."""
-    name = str(name_or_path)
-    if name == "oracle":
-        return OracleScorer()
-    if name == "time":
-        return TimeScorer()
-    if name == "random":
-        return RandomScorer(seed)
+    """"oracle", "random", "time" (eval/driver.resolve, as every task's --model), "random-<preset>"
+    (e.g. random-v-gen) or anything `models.load` takes."""
+    from ..driver import resolve
+    return resolve(str(name_or_path), seed, OracleScorer, BASELINES, lambda spec, seed: _network(spec, seed, device))
+
+
+def _network(name: str, seed: int, device):
     if name.startswith("random-") and not Path(name).exists():
         torch.manual_seed(seed)
         cfg = models.preset(name.removeprefix("random-"), size="tiny", language="random")

@@ -9,7 +9,7 @@ neither (NaN) and is not counted.
 
 Per scorer each number is summarised over episodes as {"mean", "ci95", "n"}: the mean over episodes
 with a percentile bootstrap interval resampling episodes (`eval.stats.summarize_values`, one "seed"),
-n the episodes it counted. `write_results` writes metrics.json = {scorer: {metric: summary}},
+n the episodes it counted. `python -m eval intent` writes metrics.json = {scorer: {metric: summary}},
 items.json = {scorer: {"groups": episode names, "metrics": {metric: {"values": [[per episode]]}}}}
 (None where undefined) for paired comparisons between scorers over the same episodes, and
 details.json with everything; seconds go to timings.json.
@@ -24,7 +24,6 @@ to <out>/plots/scores-<scorer>.png.
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Sequence
@@ -35,9 +34,9 @@ from typing import Literal
 
 import numpy as np
 
-from .. import results, stats
-from ..cli import Command, UsageError
-from ..driver import RunOptions, begin
+from .. import stats
+from ..command import Command, UsageError
+from ..driver import RunOptions, begin, finish
 from ..imitate.scenes import SCENES
 from .episodes import Episode
 from .metrics import contrast, spearman, true_utterance_win_rate
@@ -157,14 +156,14 @@ def _short(text: str, n: int) -> str:
     return text if len(text) <= n else text[:n - 3] + "..."
 
 
-def write_results(out: Path, result: dict) -> dict:
-    """details.json, metrics.json and items.json under `out` (module docstring); returns the metrics."""
+def outputs(result: dict) -> tuple[dict, dict]:
+    """metrics.json and items.json (module docstring) of an `evaluate` result."""
     models = result["models"]
     metrics = {label: m["metrics"] for label, m in models.items()}
     items = {label: {"groups": [r["name"] for r in m["episodes"]],
                      "metrics": {k: {"values": [[r[k] for r in m["episodes"]]]} for k in METRICS}}
              for label, m in models.items()}
-    return results.write_results(out, result, metrics, allow_nan=False, extra={"items.json": items})
+    return metrics, items
 
 
 def main(opts: IntentOptions, cfg: IntentConfig) -> int:
@@ -192,8 +191,7 @@ def main(opts: IntentOptions, cfg: IntentConfig) -> int:
     result.update(task="intent", profile=opts.profile, source=str(opts.videos) if opts.videos else "episodes",
                   models_given=names, config=asdict(cfg),
                   seconds={"load": round(loaded, 3), "total": round(perf_counter() - start, 3)})
-    print(json.dumps(write_results(out, result), sort_keys=True))
-    return 0
+    return finish(result, out, *outputs(result), allow_nan=False)
 
 
 COMMAND = Command(__doc__, (IntentOptions, IntentConfig), main)

@@ -153,7 +153,7 @@ stages:                  # --- data: the root's data stages on more clips, tasks
       results/eval/refer/random-object, results/eval/refer/newest-object, results/eval/imitate/oracle,
       results/eval/imitate/random, experiments/claims/__init__.py, experiments/claims/__main__.py, eval/report.py,
       experiments/claims/catalog.py, experiments/claims/curves.py, experiments/claims/effects.py, eval/stats.py,
-      experiments/claims/report.py, experiments/__init__.py, eval/__init__.py, eval/cli.py, eval/images.py,
+      experiments/claims/report.py, experiments/__init__.py, eval/__init__.py, eval/command.py, eval/images.py,
       pipeline/__init__.py, pipeline/io.py]
     params: [experiments/claims/params.yaml: [claims_eval.init]]
     outs: [results/claims/claims.json: {cache: false}, results/claims/report.md: {cache: false},

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ...cli import Command, UsageError
+from ...command import Command, UsageError
 from . import load_demos, write_npz
 
 
