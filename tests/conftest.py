@@ -11,6 +11,20 @@ sys.path.insert(0, str(Path(__file__).parent))
 from synth import make_dataset  # noqa: E402
 
 
+def pytest_addoption(parser):
+    parser.addoption("--all", action="store_true", help="run the full tier too (tests marked `full`): what CI runs")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The default tier: every test not marked `full`; `--all`: every test."""
+    if config.getoption("--all"):
+        return
+    full = [item for item in items if item.get_closest_marker("full")]
+    if full:
+        config.hook.pytest_deselected(items=full)
+        items[:] = [item for item in items if not item.get_closest_marker("full")]
+
+
 @pytest.fixture(scope="session")
 def dataset(tmp_path_factory) -> Path:
     """A small clean 20BN-layout dataset shared by read-only tests (do not modify it)."""

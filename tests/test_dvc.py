@@ -1,7 +1,8 @@
-"""The DVC pipeline end to end on a tiny configuration: every stage runs, a second `dvc repro` is a
-no-op, a fresh clone at another path reproduces it to the byte (`git status` clean, the same
-`dvc.lock`), `dvc plots show` renders offline, `dvc metrics diff HEAD~1` works after a commit, and
-pointing `data.root` at another Sth-Sth folder is all it takes to switch datasets."""
+"""The DVC pipeline end to end on a tiny configuration, run once per session (`tiny_repro`) for every
+test here: every stage runs, a second `dvc repro` is a no-op and `dvc plots show` renders offline
+(the default tier); a fresh clone at another path reproduces it to the byte (`git status` clean, the
+same `dvc.lock`), and pointing `data.root` at another Sth-Sth folder is all it takes to switch
+datasets, with `dvc metrics diff HEAD~1` after the commit (the full tier, `./dev test --all`)."""
 import csv
 import hashlib
 import json
@@ -18,7 +19,7 @@ import yaml
 from synth import make_dataset
 
 REPO = Path(__file__).resolve().parents[1]
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]   # two full tiny repros and a partial one
+pytestmark = pytest.mark.timeout(1200)     # the tiny repro, a clone's, a partial one
 
 
 def sh(cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -28,7 +29,6 @@ def sh(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     return p
 
 
-@pytest.fixture
 def project(tmp_path) -> Path:
     work = tmp_path / "proj"
     work.mkdir()
@@ -61,8 +61,11 @@ def set_params(work: Path, **changes) -> None:
     (work / "params.yaml").write_text(yaml.safe_dump(p))
 
 
-def test_repro_twice_and_switch_dataset(project):
-    work = project
+@pytest.fixture(scope="session")
+def tiny_repro(tmp_path_factory, request) -> tuple[Path, str, subprocess.Popen | None]:
+    """The tiny configuration committed and reproduced once: (project folder, `dvc repro`'s output, and
+    with --all the `dvc repro` of a fresh clone at another path, run beside it)."""
+    work = project(tmp_path_factory.mktemp("dvc"))
     set_params(work, sample__clips=8, index__epochs=2, decode__clips_per_shard=2,
                pretrain__models=["v-gen", "r-r3m-vit"],                    # the two the intent stage scores
                episodic__models=["v-gen"],                                 # (first, current) frame pairs
@@ -92,16 +95,22 @@ def test_repro_twice_and_switch_dataset(project):
     assert text.count(heads) == 2       # evaluate's (evaluate-released merges it) and baseline-grasp's (baseline-refer's)
     stages.write_text(text.replace(heads, "--workers 1 --cache ${evaluate.cache}"))
     commit(work, "code")
-    dvc = (sys.executable, "-m", "dvc")
-    clone = work.parent / "elsewhere" / "clone"      # a fresh clone at another path runs beside this one
-    clone.parent.mkdir()
-    sh(work.parent, "git", "clone", "-q", str(work), str(clone))
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
-    beside = subprocess.Popen([*dvc, "repro"], cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True)
-    out = sh(work, *dvc, "repro").stdout
-    log = beside.communicate()[0]
-    assert beside.returncode == 0, f"the clone's dvc repro failed:\n{log[-5000:]}"
+    beside = None
+    if request.config.getoption("--all"):
+        clone = work.parent / "elsewhere" / "clone"
+        clone.parent.mkdir()
+        sh(work.parent, "git", "clone", "-q", str(work), str(clone))
+        env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+        beside = subprocess.Popen([*DVC, "repro"], cwd=clone, env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+    return work, sh(work, *DVC, "repro").stdout, beside
+
+
+DVC = (sys.executable, "-m", "dvc")
+
+
+def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
+    work, out, _ = tiny_repro
     for stage in ("sample", "ingest", "decode", "index", "tokenize", "embed", "pretrain@v-gen", "proxy-grasp",
                   "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
                   "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@mean-box", "calibrate@grasp",
@@ -112,7 +121,7 @@ def test_repro_twice_and_switch_dataset(project):
     assert (work / "manifests" / "index" / "epoch-001.parquet").is_file()
     assert sorted(p.name for p in (work / "shards").glob("*.tar"))[0] == "frames-000000.tar"
     assert (work / "runs" / "v-gen" / "export" / "model.safetensors").is_file()
-    shown = sh(work, *dvc, "metrics", "show").stdout
+    shown = sh(work, *DVC, "metrics", "show").stdout
     assert "runs/v-gen/metrics.json" in shown and "results/eval/grasp/v-gen/metrics.json" in shown
     assert "acc25.mean" in shown and "top1_pct.mean" in shown and "v-gen.contrast.mean" in shown
     report = json.loads((work / "results" / "report.json").read_text())
@@ -128,25 +137,45 @@ def test_repro_twice_and_switch_dataset(project):
     assert "results/eval/imitate/oracle/metrics.json" in shown and "distractor_credit" in shown
     assert json.loads((work / "results" / "eval" / "control" / "v-gen" / "details.json").read_text())["language"] is None
     assert (work / "results" / "eval" / "intent" / "plots" / "scores-oracle.png").stat().st_size > 0
-    again = sh(work, *dvc, "repro").stdout
+    again = sh(work, *DVC, "repro").stdout
     assert "Running stage" not in again
-    assert "up to date" in sh(work, *dvc, "status").stdout.lower()
+    assert "up to date" in sh(work, *DVC, "status").stdout.lower()
     check_plots(work)
     check_shards_not_cached(work)
-    commit(work, "run")                     # dvc.lock, the metrics and the curves (.gitignore lets git track them)
-    tracked = sh(work, "git", "ls-files").stdout.split()
-    assert "runs/v-gen/metrics.json" in tracked and "results/eval/grasp/v-gen/metrics.json" in tracked
-    assert "results/curves/val-loss.csv" in tracked and not any(t.startswith("shards/") for t in tracked)
-    # the clone reproduced every tracked output to the byte: what git status would find clean had it
-    # cloned the commit just made, and the same dvc.lock
+
+
+def commit_run(work: Path) -> None:
+    """Commit dvc.lock, the metrics and the curves (.gitignore lets git track them), once."""
+    if sh(work, "git", "status", "--porcelain").stdout.strip():
+        commit(work, "run")
+        tracked = sh(work, "git", "ls-files").stdout.split()
+        assert "runs/v-gen/metrics.json" in tracked and "results/eval/grasp/v-gen/metrics.json" in tracked
+        assert "results/curves/val-loss.csv" in tracked and not any(t.startswith("shards/") for t in tracked)
+
+
+@pytest.mark.full
+def test_a_fresh_clone_at_another_path_reproduces_every_byte(tiny_repro):
+    work, _, beside = tiny_repro
+    clone = work.parent / "elsewhere" / "clone"
+    log = beside.communicate()[0]
+    assert beside.returncode == 0, f"the clone's dvc repro failed:\n{log[-5000:]}"
+    commit_run(work)
+    # the clone reproduced every tracked output to the byte: what git status finds against the run commit
     changed = set(sh(work, "git", "diff", "--name-only", "HEAD~1", "HEAD").stdout.split())
     assert "dvc.lock" in changed and "runs/v-gen/metrics.json" in changed
     status = sh(clone, "git", "status", "--porcelain", "--untracked-files=all").stdout.splitlines()
-    assert {line[3:] for line in status} == changed      # the clone wrote nothing the commit does not hold
+    assert {line[3:] for line in status} == changed      # the clone wrote nothing the run commit does not hold
     differing = [f for f in sorted(changed) if (clone / f).read_bytes() != (work / f).read_bytes()]
     assert not differing, f"a fresh clone at another path wrote other bytes: {differing}"
     shutil.rmtree(clone.parent)
-    # a real download is a params change: point data.root at another Sth-Sth folder
+
+
+@pytest.mark.full
+def test_switching_to_another_dataset_is_a_params_change(tiny_repro):
+    """A real download is a params change: point data.root at another Sth-Sth folder."""
+    work, _, _ = tiny_repro
+    commit_run(work)
+    dvc = DVC
     make_dataset(work / "other", n_train=4, n_val=1, n_test=0)
     set_params(work, data__root="other")
     out = sh(work, *dvc, "repro", "evaluate@v-gen-grasp", "pretrain@r-r3m-vit").stdout   # what they need, not all

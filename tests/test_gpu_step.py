@@ -47,7 +47,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert err.startswith("error: ") and message in err and "\n" not in err
 
 
-@pytest.mark.slow
+@pytest.mark.full
 def test_reference_rows_sit_beside_ours(capsys):
     """--reference: the authors' models at our batch and precision, FLOPs counted the same way."""
     subprocess.run(["bash", str(REPO / "tests/reference/setup_ref_env.sh"), str(REF_VENV)], check=True,
