@@ -175,14 +175,13 @@ def test_switching_to_another_dataset_is_a_params_change(tiny_repro):
     """A real download is a params change: point data.root at another Sth-Sth folder."""
     work, _, _ = tiny_repro
     commit_run(work)
-    dvc = DVC
     make_dataset(work / "other", n_train=4, n_val=1, n_test=0)
     set_params(work, data__root="other")
-    out = sh(work, *dvc, "repro", "evaluate@v-gen-grasp", "pretrain@r-r3m-vit").stdout   # what they need, not all
+    out = sh(work, *DVC, "repro", "evaluate@v-gen-grasp", "pretrain@r-r3m-vit").stdout   # what they need, not all
     assert "Running stage 'ingest'" in out and "Running stage 'sample'" not in out
     assert "Running stage 'pretrain@v-gen'" in out and "Running stage 'evaluate@v-gen-grasp'" in out
     assert "Running stage 'baseline-grasp@oracle'" not in out
-    stale = "\n" + sh(work, *dvc, "status").stdout    # the new weights reach every stage that reads them ...
+    stale = "\n" + sh(work, *DVC, "status").stdout    # the new weights reach every stage that reads them ...
     for stage in ("evaluate@v-gen-refer", "evaluate@r-r3m-vit-grasp", "evaluate-released@r-r3m-vit-refer",
                   "intent", "control@v-gen", "imitate@v-gen", "imitate-blind", "report"):
         assert f"\n{stage}:" in stale, f"{stage} is not stale after switching datasets:{stale}"
@@ -193,7 +192,7 @@ def test_switching_to_another_dataset_is_a_params_change(tiny_repro):
                 "SELECT count(*) AS n FROM clips").stdout
     assert listed.split() == ["n", "5"]
     commit(work, "other dataset")
-    diff = json.loads(sh(work, *dvc, "metrics", "diff", "HEAD~1", "--json").stdout)
+    diff = json.loads(sh(work, *DVC, "metrics", "diff", "HEAD~1", "--json").stdout)
     assert "runs/v-gen/metrics.json" in diff and "runs/r-r3m-vit/metrics.json" in diff       # trained on other clips
     assert diff["runs/v-gen/metrics.json"]["val/loss"]["old"] != diff["runs/v-gen/metrics.json"]["val/loss"]["new"]
 
