@@ -72,14 +72,14 @@ stages:                  # --- data: clips, manifests, shards, training examples
     outs: [results/curves: {cache: false}]
   # --- evaluation: proxies in the real formats (not cached: regenerated from their seeds), then every model and baseline
   # on every task: results/eval/<task>/<model>/{metrics.json {metric: {mean, ci95, n}}, details.json, items.json} ---
-  proxy-grasp:           # data/eval/grasp (288 MB): MuJoCo scenes in the ARC grasp-affordance layout
+  proxy-grasp:           # data/eval/grasp (357 MB; 200 of its images a test split under shift): MuJoCo scenes in the ARC grasp-affordance layout
     cmd: python -m pipeline proxy-grasp --out data/eval/grasp --n-train ${proxy.grasp.n_train}
-      --n-test ${proxy.grasp.n_test} --seed ${proxy.grasp.seed} --workers ${workers}
+      --n-test ${proxy.grasp.n_test} --n-shift ${proxy.grasp.n_shift} --seed ${proxy.grasp.seed} --workers ${workers}
     deps: [pipeline/proxies/grasp.py, pipeline/proxies/files.py, pipeline/proxies/__init__.py, pipeline/render.py,
       pipeline/parts.py, pipeline/__init__.py, pipeline/__main__.py, pipeline/errors.py, pipeline/io.py]
     params: [proxy.grasp]
     outs: [data/eval/grasp: {cache: false}]
-  proxy-refer:           # data/eval/refer (39 MB): MuJoCo tabletop sequences in the OCID-Ref layout
+  proxy-refer:           # data/eval/refer (68 MB): MuJoCo tabletop sequences in the OCID-Ref layout
     cmd: python -m pipeline proxy-refer --out data/eval/refer --sequences ${proxy.refer.sequences}
       --seed ${proxy.refer.seed} --workers ${workers}
     deps: [pipeline/proxies, pipeline/render.py, pipeline/parts.py, pipeline/__init__.py, pipeline/__main__.py,
@@ -104,7 +104,11 @@ stages:                  # --- data: clips, manifests, shards, training examples
     <<: *evaluate
     matrix: {model: "${evaluate.released}", task: "${evaluate.tasks}"}
     vars: [{interface: " --interface released", suffix: -released}]
-  baseline-grasp:        # oracle (ground truth), random (frozen random net), prior (mean label map), chance
+  evaluate-blind:        # refer by selection with no sentence reaching backbone or head: <model>-blind/
+    <<: *evaluate
+    matrix: {model: "${evaluate.models}", task: [refer]}
+    vars: [{interface: " --blind", suffix: -blind}]
+  baseline-grasp:        # oracle (token-resolution ground truth), random (frozen random net), pixels, prior (mean label map), chance
     foreach: ${evaluate.baselines.grasp}
     do: &baseline        # evaluate's code without weights; baseline-refer sets `task`
       vars: [{task: grasp}]
@@ -118,7 +122,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
       outs: ["results/eval/${task}/${item}/details.json": {cache: false},
         "results/eval/${task}/${item}/items.json": {cache: false}]
       metrics: ["results/eval/${task}/${item}/metrics.json": {cache: false}]
-  baseline-refer:        # oracle, random, mean-box, random-object, newest-object (sentence-blind pickers)
+  baseline-refer:        # oracle, random, pixels, random-object, newest-object (sentence-blind pickers)
     foreach: ${evaluate.baselines.refer}
     do: {<<: *baseline, vars: [{task: refer}]}
   calibrate:             # results/calibration/<task>/: a ladder of featurizers of known quality, what the task can detect

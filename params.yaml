@@ -47,9 +47,10 @@ proxy:                      # MuJoCo-rendered proxies in the real ARC / OCID-Ref
   grasp:
     n_train: 600
     n_test: 400
+    n_shift: 200              # shift-split.txt: test images from an unseen camera pose with striped, saturated objects
     seed: 0
   refer:
-    sequences: 48             # 21 images each, 4 expressions an image: 24 train, 6 val, 18 test sequences
+    sequences: 48             # 21 images each, 12 expressions an image: 24 train, 6 val, 18 test sequences
     seed: 0
 
 evaluate:                   # python -m eval <task>: point proxy.* at nothing and `--data` at the real sets
@@ -57,9 +58,9 @@ evaluate:                   # python -m eval <task>: point proxy.* at nothing an
   tasks: [grasp, refer]
   profile: sample           # sample: the proxies on this CPU; paper: the reference protocol
   seeds: 5                  # head seeds per evaluation (each metric: mean, 95 % interval, n)
-  baselines:
-    grasp: [oracle, random, prior, chance]
-    refer: [oracle, random, mean-box, random-object, newest-object]
+  baselines:                # pixels: each patch's raw pixels, the floor a learned representation must beat
+    grasp: [oracle, random, pixels, prior, chance]
+    refer: [oracle, random, pixels, random-object, newest-object]   # the sample profile selects: no mean-box
   released: [r-r3m-vit]     # R-R3M models also evaluated through the authors' one-vector interface
   cache: results/eval-cache # frozen features, keyed by weights, data content and preprocessing
 

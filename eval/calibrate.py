@@ -8,13 +8,20 @@ profile, seeds, heads, intervals) and says what the task can detect at this size
   pixel-stats       per-patch colour statistics: informative, learning-free
   random            a frozen random tiny network
   constant          the same tokens for every image, no language: must score at the image-blind
-                    level (grasp: the `prior` baseline, refer: `mean-box`), which runs alongside
+                    level (grasp: the `prior` baseline, refer: `mean-box`, or `random-object` when
+                    selecting), which runs alongside
+  position, noise   tokens without image content (one grid of position codes; a random code per
+                    image), the sentence still reaching the head on refer
 
 With `--reuse DIR`, the oracle and random rungs are read from DIR/<rung> (the baseline runs) when
 they ran with the same configuration, cut to this run's seeds. Checks written to details.json: the noise ladder (oracle, then growing noise, then constant) is
 monotone within its intervals (each rung's mean at most the previous rung's upper bound, and the
 previous rung's mean at least this one's lower bound); constant overlaps the image-blind baseline;
-pixel-stats is not below constant. `detectable` gives, from the rungs' bootstrap standard errors,
+pixel-stats is not below constant. The sensitivity gate, per gated metric (grasp: the PUP head's
+Top-1 % and the probe's; refer: the protocol's headline): `sensitive` only when every informative rung
+(oracle, pixel-stats) scores above every uninformative one (constant, position, noise) with disjoint
+95 % intervals; a task whose gate fails cannot see a representation's value and is marked blind in the
+report. `detectable` gives, from the rungs' bootstrap standard errors,
 the smallest difference between two representations that a 5 % test detects with 80 % power at
 this test size and seed count (eval/stats.py). calibration.png plots the headline metric against the
 noise level with its intervals, the other rungs as bands. Exit status 2 on bad input.
@@ -33,28 +40,48 @@ from . import stats
 from .command import Command
 from .results import write_results
 
-HEADLINE = {"grasp": "top1_pct", "refer": "acc25"}
-BLIND = {"grasp": "prior", "refer": "mean-box"}
+INFORMATIVE = ("oracle", "pixel-stats")
+UNINFORMATIVE = ("constant", "position", "noise")
 
 
-def head_task(name: str):
-    """The calibrated task's protocol parts (eval/protocol.py)."""
+def selecting(task: str, cfg) -> bool:
+    return task == "refer" and getattr(cfg, "protocol", "paper") == "select"
+
+
+def headline(task: str, cfg) -> str:
+    return "top1_pct" if task == "grasp" else "acc" if selecting(task, cfg) else "acc25"
+
+
+def gated(task: str, cfg) -> tuple[str, ...]:
+    """The metrics the sensitivity gate checks: each head of the task."""
+    return ("top1_pct", "probe_top1_pct") if task == "grasp" else (headline(task, cfg),)
+
+
+def blind(task: str, cfg) -> str:
+    """The image-blind baseline constant features must match."""
+    return "prior" if task == "grasp" else "random-object" if selecting(task, cfg) else "mean-box"
+
+
+def head_task(name: str, cfg=None):
+    """The calibrated task's protocol parts (eval/protocol.py), for refer those of `cfg.protocol`."""
     from importlib import import_module
-    return import_module(f"eval.{name}.task").TASK
+    module = import_module(f"eval.{name}.task")
+    return module.task_of(cfg) if hasattr(module, "task_of") else module.TASK
 
 
-def ladder(task: str, data: Path, noise: list[float], seed: int):
+def ladder(task: str, data: Path, noise: list[float], seed: int, cfg=None):
     """[(rung name, noise level or None, featurizer)] in the expected order."""
     from .baselines import Baseline
     from .featurizer import random_featurizer
-    from .ladder import NoisyFeaturizer, constant
+    from .ladder import NoiseTokens, NoisyFeaturizer, PositionOnly, constant
     from .plugins import load_plugin
-    oracle = head_task(task).oracle(data)
+    oracle = head_task(task, cfg).oracle(data)
     scale = torch.stack(list(oracle.lookup.values())).flatten(0, -2).std(0)
     rungs = [("oracle", 0.0, oracle)]
     rungs += [(f"oracle+noise{s:g}", s, NoisyFeaturizer(oracle, s, scale)) for s in noise]
-    rungs += [("constant", None, constant()), ("pixel-stats", None, load_plugin("eval.ladder:pixel_stats")),
-              ("random", None, random_featurizer(seed)), (BLIND[task], None, Baseline(BLIND[task]))]
+    rungs += [("constant", None, constant()), ("position", None, PositionOnly()), ("noise", None, NoiseTokens()),
+              ("pixel-stats", None, load_plugin("eval.ladder:pixel_stats")),
+              ("random", None, random_featurizer(seed)), (blind(task, cfg), None, Baseline(blind(task, cfg)))]
     return rungs
 
 
@@ -77,17 +104,30 @@ def reused(folder: Path | None, rung: str, cfg) -> dict | None:
             "seconds": {"total": 0.0}, "reused": str(folder / rung)}
 
 
-def checks(task: str, results: dict[str, dict], noise: list[float]) -> dict:
-    metric = HEADLINE[task]
+def gate(results: dict[str, dict], metric: str) -> dict:
+    """Informative rungs above uninformative ones with disjoint intervals, and by how much."""
+    inf = {n: results[n][metric] for n in INFORMATIVE if n in results and metric in results[n]}
+    uninf = {n: results[n][metric] for n in UNINFORMATIVE if n in results and metric in results[n]}
+    if not inf or not uninf:
+        return {"sensitive": False, "reason": f"{metric}: missing rungs"}
+    low, high = min(v["ci95"][0] for v in inf.values()), max(v["ci95"][1] for v in uninf.values())
+    return {"sensitive": bool(low > high), "margin": round(low - high, 4),
+            "informative": {n: v["mean"] for n, v in inf.items()}, "uninformative": {n: v["mean"] for n, v in uninf.items()}}
+
+
+def checks(task: str, results: dict[str, dict], noise: list[float], cfg=None) -> dict:
+    metric = headline(task, cfg)
     m = {name: r[metric] for name, r in results.items()}
     order = ["oracle"] + [f"oracle+noise{s:g}" for s in sorted(noise)] + ["constant"]
     violations = []
     for hi, lo in zip(order, order[1:]):
         if m[lo]["mean"] > m[hi]["ci95"][1] or m[hi]["mean"] < m[lo]["ci95"][0]:
             violations.append(f"{lo} ({m[lo]['mean']}) above {hi} ({m[hi]['mean']}) beyond their intervals")
+    gates = {g: gate(results, g) for g in gated(task, cfg)}
     return {
         "metric": metric, "order": order, "monotone": not violations, "violations": violations,
-        "constant_at_blind_level": stats.overlaps(m["constant"], m[BLIND[task]]),
+        "sensitive": all(g["sensitive"] for g in gates.values()), "gate": gates,
+        "constant_at_blind_level": stats.overlaps(m["constant"], m[blind(task, cfg)]),
         "pixel_stats_not_below_constant": m["pixel-stats"]["ci95"][1] >= m["constant"]["ci95"][0],
         "pixel_stats_above_constant": m["pixel-stats"]["ci95"][0] > m["constant"]["ci95"][1],
         "oracle_above_random": m["oracle"]["ci95"][0] > m["random"]["ci95"][1],
@@ -113,12 +153,12 @@ def main(opts: CalibrateOptions, cfg) -> int:
 
     from .driver import begin, head_config, log, run_task
     from .protocol import run
-    task_run = functools.partial(run, head_task(opts.task))
     begin(opts)
     out = opts.out or Path("results/calibration") / opts.task
     cfg = head_config(opts.task, cfg, opts.workers)
+    task_run = functools.partial(run, head_task(opts.task, cfg))
     results, rungs, items = {}, [], {}
-    for name, level, featurizer in ladder(opts.task, opts.data, list(opts.noise), cfg.seed):
+    for name, level, featurizer in ladder(opts.task, opts.data, list(opts.noise), cfg.seed, cfg):
         r = reused(opts.reuse, name, cfg) if name in ("oracle", "random") else None
         log(f"calibrate {opts.task}: {name}" + (f" (reusing {r['reused']})" if r else ""))
         if r is None:
@@ -129,21 +169,27 @@ def main(opts: CalibrateOptions, cfg) -> int:
         rungs.append({"name": name, "noise": level, "featurizer": featurizer.identity, "metrics": r["metrics"],
                       "standard_error": se, "collapsed": r.get("collapsed", False),
                       "reused": r.get("reused") is not None, "seconds": r["seconds"]["total"]})
-    metric = HEADLINE[opts.task]
-    trained = [r for r in rungs if r["name"] != BLIND[opts.task]]
-    se = statistics.median(r["standard_error"][metric] for r in trained)
+    metric = headline(opts.task, cfg)
+    trained = [r for r in rungs if r["name"] != blind(opts.task, cfg)]
+    detectable = {}
+    for g in gated(opts.task, cfg):
+        se = statistics.median(r["standard_error"][g] for r in trained if g in r["standard_error"])
+        detectable[g] = {"metric": g, "median_standard_error": round(se, 4),
+                         "difference": round(stats.detectable_difference(se), 4), "alpha": 0.05, "power": 0.8,
+                         "test_groups": len(next(iter(items.values()))["groups"])}
     result = {
-        "task": opts.task, "profile": opts.profile, "data": str(opts.data), "seeds": cfg.seeds, "rungs": rungs,
-        "checks": checks(opts.task, results, list(opts.noise)), "interval": stats.METHOD,
-        "detectable": {"metric": metric, "median_standard_error": round(se, 4),
-                       "difference": round(stats.detectable_difference(se), 4), "alpha": 0.05, "power": 0.8,
-                       "test_groups": len(next(iter(items.values()))["groups"])},
+        "task": opts.task, "profile": opts.profile, "protocol": getattr(cfg, "protocol", None), "data": str(opts.data),
+        "seeds": cfg.seeds, "rungs": rungs, "checks": checks(opts.task, results, list(opts.noise), cfg),
+        "interval": stats.METHOD, "detectable": detectable[metric], "detectable_by_metric": detectable,
     }
-    write_results(out, result, {"checks": result["checks"], "detectable": result["detectable"]})
+    write_results(out, result, {"checks": result["checks"], "detectable": result["detectable"],
+                                "detectable_by_metric": detectable})
     from .report import calibration_figure
     calibration_figure(result, out / "calibration.png")
     c = result["checks"]
-    log(f"calibrate {opts.task}: monotone {c['monotone']}, constant at the blind level {c['constant_at_blind_level']}, "
+    margins = ", ".join(f"{g} margin {v.get('margin')}" for g, v in c["gate"].items())
+    log(f"calibrate {opts.task}: sensitive {c['sensitive']} ({margins}), "
+        f"monotone {c['monotone']}, constant at the blind level {c['constant_at_blind_level']}, "
         f"detectable difference {result['detectable']['difference']} ({metric})")
     return 0
 
@@ -152,7 +198,7 @@ def _options(argv: list[str]) -> tuple[tuple[type, ...], tuple[str, ...]]:
     """The calibrated task's config and profile section: `calibrate grasp` takes grasp's options,
     `calibrate refer` refer's."""
     task = next((a for a in argv if a in ("grasp", "refer")), "grasp")
-    return (CalibrateOptions, head_task(task).config), (task,)
+    return (CalibrateOptions, head_task(task, None).config), (task,)
 
 
 COMMAND = Command(__doc__, (CalibrateOptions,), main, positional=("task",), choose=_options)

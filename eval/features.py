@@ -96,9 +96,12 @@ def cache_key(parts: dict) -> str:
 
 
 def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | None]], n_items: int,
-            batch_size: int = 32, precision: str = "fp32") -> tuple[torch.Tensor, torch.Tensor, int, tuple[int, int] | None]:
+            batch_size: int = 32, precision: str = "fp32",
+            reduce: Callable[[Encoded, range], Encoded] | None = None) -> tuple[torch.Tensor, torch.Tensor, int, tuple[int, int] | None]:
     """Run the frozen backbone over items 0..n_items-1; `load_item(i)` -> (uint8 [3, 224, 224], text).
-    `precision="bf16"` runs it under CPU bf16 autocast (ResNet-50 at 224 px: ~4x faster with AMX)."""
+    `precision="bf16"` runs it under CPU bf16 autocast (ResNet-50 at 224 px: ~4x faster with AMX).
+    `reduce(encoded, items)` maps each batch's tokens to what is kept (e.g. one vector per object
+    region), so a table of many (image, sentence) items never holds every patch token."""
     tokens, masks, n_cls, grid = [], [], 0, None
     starts = range(0, n_items, batch_size)
     for start in progress(starts, len(starts), f"features {getattr(featurizer, 'name', 'backbone')}", "batch"):
@@ -107,6 +110,8 @@ def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | Non
         texts = [t for _, t in loaded]
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
             enc = featurizer(x, texts if featurizer.accepts_language and texts[0] is not None else None)
+        if reduce is not None:
+            enc = reduce(Encoded(enc.tokens.float(), enc.mask, enc.n_cls, enc.grid), range(start, start + len(loaded)))
         tokens.append(enc.tokens.to(torch.float16))
         masks.append(enc.mask.bool())
         n_cls, grid = enc.n_cls, enc.grid
@@ -116,16 +121,21 @@ def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | Non
 def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tuple[torch.Tensor, str | None]],
              index: Sequence[int], texts: Sequence[str] | None, data_digest: str, preprocessing: str,
              pathway: LanguagePathway | None = None, cache: str | os.PathLike | None = None,
-             batch_size: int = 32, precision: str = "fp32") -> tuple[FeatureTable, Path, bool]:
+             batch_size: int = 32, precision: str = "fp32", reduce: Callable[[Encoded, range], Encoded] | None = None,
+             reduction: str | None = None) -> tuple[FeatureTable, Path, bool]:
     """The cached (or freshly computed) FeatureTable, its file, and whether it came from the cache.
-    `texts` (one per example) go through `pathway` when the backbone takes no language."""
+    `texts` (one per example) go through `pathway` when the backbone takes no language; `reduce`
+    (see `compute`), named by `reduction` in the cache key, shrinks each batch before it is kept."""
+    if (reduce is None) != (reduction is None):
+        raise ValueError("a reduce function needs its reduction name (it keys the cache), and vice versa")
     use_pathway = texts is not None and not featurizer.accepts_language
     if use_pathway and pathway is None:
         raise ValueError(f"{featurizer.name} takes no language and no language pathway was given")
     key = cache_key({"task": task, "featurizer": featurizer.identity, "data": data_digest,
                      "preprocessing": preprocessing, "items": items,
                      "pathway": pathway.identity if use_pathway else None,
-                     **({"precision": precision} if precision != "fp32" else {})})
+                     **({"precision": precision} if precision != "fp32" else {}),
+                     **({"reduction": reduction} if reduction else {})})
     path = cache_root(cache) / task / f"{key}.safetensors"
     if path.is_file():
         t = load_file(str(path))
@@ -133,7 +143,7 @@ def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tu
         return FeatureTable(t["tokens"], t["mask"].bool(), t["index"], t.get("text"),
                             t["text_mask"].bool() if "text_mask" in t else None, meta["n_cls"],
                             tuple(meta["grid"]) if meta["grid"] else None), path, True
-    tok, mask, n_cls, grid = compute(featurizer, load_item, items, batch_size, precision)
+    tok, mask, n_cls, grid = compute(featurizer, load_item, items, batch_size, precision, reduce)
     table = FeatureTable(tok, mask, torch.as_tensor(list(index), dtype=torch.long), n_cls=n_cls, grid=grid)
     if use_pathway:
         chunks = [pathway(texts[i:i + 256]) for i in range(0, len(texts), 256)]

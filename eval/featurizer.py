@@ -202,11 +202,14 @@ def input_preprocess(cfg: models.ModelConfig, resolution: int | None, name: str)
 
 def load_featurizer(name_or_path: str | Path, seed: int = 0, resolution: int | None = None,
                     interface: str = "tokens") -> ModelFeaturizer:
-    """`random` (see `random_featurizer`), or anything `models.load` takes: a model name in the cache,
+    """`random` (see `random_featurizer`), `pixels` (each patch's pixels), or anything `models.load` takes: a model name in the cache,
     a checkpoint folder, or the authors' `.pt`. The identity is the checkpoint's recorded sha256 and
     the input resolution. `resolution` (None: the model's own) is the side the backbone is fed."""
     if str(name_or_path) == "random":
         return random_featurizer(seed)
+    if str(name_or_path) == "pixels":               # the raw-pixel floor (eval/ladder.py)
+        from .ladder import PatchPixels
+        return ModuleFeaturizer(PatchPixels(), PatchPixels.embed_dim, "pixels", identity="pixels:v1")
     model, _ = models.load(name_or_path)
     path = Path(name_or_path)
     meta = path / "config.json"

@@ -1,6 +1,7 @@
 """Featurizers of known quality, for calibrating a task (`python -m eval calibrate`): ground truth with
 growing noise, low-level pixel statistics, a frozen random network and constant features. Each is
-also a plug-in (`--model eval.ladder:pixel_stats`, `eval.ladder:constant`).
+also a plug-in (`--model eval.ladder:pixel_stats`, `eval.ladder:constant`); `--model pixels` is the
+raw-pixel floor (`PatchPixels`).
 """
 from __future__ import annotations
 
@@ -31,6 +32,16 @@ class PixelStats(nn.Module):
         return torch.cat([mean.transpose(1, 2), std.transpose(1, 2), sub], -1)
 
 
+class PatchPixels(nn.Module):
+    """Each 16 x 16 patch's (normalised) pixels as its token: [B, 196, 768], a 14 x 14 grid. The
+    raw-pixel floor: what the probe and heads read from the image itself, learning-free."""
+
+    embed_dim = 3 * PATCH * PATCH
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.unfold(x, PATCH, stride=PATCH).transpose(1, 2)
+
+
 class Constant(nn.Module):
     """The same tokens for every image (zeros, 14 x 14 x 54): no information at all."""
 
@@ -42,6 +53,10 @@ class Constant(nn.Module):
 
 def pixel_stats() -> nn.Module:
     return PixelStats()
+
+
+def pixels() -> nn.Module:
+    return PatchPixels()
 
 
 def constant() -> "ConstantFeaturizer":
@@ -61,6 +76,41 @@ class ConstantFeaturizer:
     def __call__(self, x: torch.Tensor, language=None) -> Encoded:
         tokens = Constant()(x)
         return Encoded(tokens, torch.ones(tokens.shape[:2], dtype=torch.bool), grid=(14, 14))
+
+
+class _Fixed:
+    """A featurizer of tokens that ignore the image's content, vision-only (so a language task's
+    pathway still brings the sentence): the calibration's known-uninformative rungs."""
+
+    n_frames, n_heads, accepts_language, embed_dim = 1, 4, False, 64
+
+    def preprocess(self, images: torch.Tensor) -> torch.Tensor:
+        return images
+
+    def __call__(self, x: torch.Tensor, language=None) -> Encoded:
+        tokens = torch.stack([self.tokens(img) for img in x])
+        return Encoded(tokens, torch.ones(tokens.shape[:2], dtype=torch.bool), grid=(14, 14))
+
+
+class PositionOnly(_Fixed):
+    """Every image the same 14 x 14 grid of 2-D sin-cos position codes (64-d): where, never what."""
+
+    name, identity = "position", "position:v1"
+
+    def tokens(self, img: torch.Tensor) -> torch.Tensor:
+        from models.patches import sincos_2d
+        return sincos_2d(self.embed_dim, 14)
+
+
+class NoiseTokens(_Fixed):
+    """Gaussian tokens drawn from a generator seeded by the image's bytes: one fixed, content-free code
+    per image (a head can memorise training images, never generalise from them)."""
+
+    name, identity = "noise", "noise:v1"
+
+    def tokens(self, img: torch.Tensor) -> torch.Tensor:
+        key = hashlib.sha256(img.contiguous().numpy().tobytes()).digest()
+        return torch.randn(196, self.embed_dim, generator=torch.Generator().manual_seed(int.from_bytes(key[:8], "little")))
 
 
 class NoisyFeaturizer:

@@ -55,12 +55,14 @@ def grasp_tokens(classes: torch.Tensor, grid: int = 5, sub: int = 4) -> torch.Te
     return torch.cat([cells(pos), cells(neg), sincos_2d(64 - 2 * sub * sub, grid)], dim=1)
 
 
-def grasp_oracle(ds, prompt: str | None = "picking something up") -> OracleFeaturizer:
+def grasp_oracle(ds, prompt: str | None = "picking something up", grid: int = 14) -> OracleFeaturizer:
+    """The label map as patch tokens at a ViT's resolution (14 x 14): the heads and the probe must read
+    it through the same token grid as a backbone's."""
     lookup = {}
-    for split in (ds.train, ds.test):
+    for split in (ds.train, ds.test, *([ds.shift] if getattr(ds, "shift", None) is not None else [])):
         for img, lab in zip(split.images, split.labels):
-            lookup[_key(img, prompt)] = grasp_tokens(lab)
-    return OracleFeaturizer("oracle", lookup, ds.digest, grid=(5, 5))
+            lookup[_key(img, prompt)] = grasp_tokens(lab, grid)
+    return OracleFeaturizer("oracle", lookup, ds.digest, grid=(grid, grid))
 
 
 def refer_oracle(ds, load_image, box_to_224) -> OracleFeaturizer:
@@ -71,3 +73,24 @@ def refer_oracle(ds, load_image, box_to_224) -> OracleFeaturizer:
             box = torch.tensor(box_to_224(e.box), dtype=torch.float32) / 224
             lookup[_key(images[e.scene_path], e.sentence)] = box.repeat(4)[None]
     return OracleFeaturizer("oracle", lookup, ds.digest)
+
+
+def refer_select_oracle(data, load_image, label_path, pad=(16, 96), patch=48) -> OracleFeaturizer:
+    """Refer by selection's ceiling at token resolution (eval/refer/select.py): per (image, sentence),
+    each of the 14 x 14 patch tokens holds the fraction of the patch covered by the named object's
+    segmentation and by any object (x 4, width 8). Nothing names the box: the head must read the
+    token map through the region pooling to choose."""
+    import numpy as np
+    from PIL import Image
+    lookup, images, labels = {}, {}, {}
+    for e, r, k in zip(data.exprs, data.scene_of.tolist(), data.target.tolist()):
+        if e.scene_path not in images:
+            images[e.scene_path] = load_image(data.ds.image_path(e.scene_path))
+            with Image.open(label_path(data.ds.image_path(e.scene_path))) as im:
+                label = torch.from_numpy(np.array(im).astype(np.int64))
+            labels[e.scene_path] = F.pad(label, (pad[0], pad[0], pad[1], pad[1]))
+        label = labels[e.scene_path]
+        masks = torch.stack([label == int(data.instance[r, k]), label > 0]).float()[:, None]
+        cells = F.avg_pool2d(masks, patch).flatten(1).T                           # [196, 2]
+        lookup[_key(images[e.scene_path], e.sentence)] = cells.repeat(1, 4)
+    return OracleFeaturizer("oracle", lookup, data.digest, grid=(14, 14))

@@ -27,7 +27,8 @@ class HeadTask:
     content's sha256), `groups` (the resampled test items, in order) and `about` (a log phrase)."""
     name: str
     config: type                    # the task's options of the heads (a FitConfig)
-    headline: dict[str, str]        # metric -> the key of a seed's "test" scores it is the mean of
+    headline: dict[str, str]        # metric -> the key of a seed's "test" scores it is the mean of (a seed's
+                                    # "counts" may add metrics: grasp's shift split; `closed_form` adds its own)
     load: Callable                  # (data folder, cache) -> data
     features: Callable              # (model, data, cfg, cache, pathway) -> (FeatureTable, cache path, hit, info)
     seed_inputs: Callable           # data -> what a seed's head needs besides the table (pickled to workers: keep it lean)
@@ -38,6 +39,7 @@ class HeadTask:
     oracle: Callable                # data folder -> the ground-truth featurizer (eval/oracle.py)
     baselines: Sequence[str]        # the trivial baselines' names (eval/baselines.py)
     language: bool = False          # the task has text: vision-only backbones get it through the pathway
+    closed_form: Callable | None = None   # (table, data, cfg) -> {"counts", "details"}: a seedless probe, fitted once
 
 
 def seeds_of(cfg) -> list[int]:
@@ -49,7 +51,7 @@ def run(task: HeadTask, model, data_root, cfg=None, cache=None, log=print, worke
     `workers` processes (eval/seeds.py: the same bytes for any count)."""
     cfg, t0 = cfg or task.config(), time.perf_counter()
     data = task.load(data_root, cache)
-    seeds, info, pathway = seeds_of(cfg), {}, None
+    seeds, info, pathway, once = seeds_of(cfg), {}, None, None
     if isinstance(model, Baseline):
         runs, t_feat = task.baseline(model.name, data, cfg, seeds), t0
     else:
@@ -65,11 +67,21 @@ def run(task: HeadTask, model, data_root, cfg=None, cache=None, log=print, worke
         runs = map_seeds(task.train_seed, [(heads, table, *task.seed_inputs(data), cfg, s) for s in seeds], workers)
         for r in runs:
             log(f"  seed {r['seed']}: {task.describe(r)}")
+        if task.closed_form is not None:
+            once = task.closed_form(table, data, cfg)
     counts = {name: ([r["counts"][name][0] for r in runs], [r["counts"][name][1] for r in runs])
-              for name in task.headline}
+              for name in runs[0]["counts"]}
+    for name, (num, den) in (once or {}).get("counts", {}).items():
+        counts[name] = ([num], [den])                  # one fit: its interval resamples test items only
     metrics = {name: stats.summarize(*c) for name, c in counts.items()}
+    breakdown = {}          # a task's finer metrics (e.g. refer select per sentence type), as the headline's
+    if runs and "breakdown_counts" in runs[0]:
+        for name in runs[0]["breakdown_counts"]:
+            c = ([r["breakdown_counts"][name][0] for r in runs], [r["breakdown_counts"][name][1] for r in runs])
+            breakdown[name] = stats.summarize(*c)
     for r in runs:
         r.pop("counts")
+        r.pop("breakdown_counts", None)
     t_end = time.perf_counter()
     log(f"{task.name} {model.name}: " + ", ".join(f"{k} {v['mean']} {v['ci95']}" for k, v in metrics.items()))
     return {
@@ -77,7 +89,8 @@ def run(task: HeadTask, model, data_root, cfg=None, cache=None, log=print, worke
         "seed_t_interval": {name: stats.t_interval([r["test"].get(key) for r in runs])
                             for name, key in task.headline.items()},
         "collapsed": any(r.get("collapsed", False) for r in runs), "interval": stats.METHOD,
-        "features": info, "config": asdict(cfg),
+        "features": info, "config": asdict(cfg), **({"breakdown": breakdown} if breakdown else {}),
+        **({"closed_form": once["details"]} if once else {}),
         "data": {"root": str(data.root), "sha256": data.digest},
         "items": {"groups": data.groups, "metrics": {name: {"num": c[0], "den": c[1]} for name, c in counts.items()}},
         "seconds": {"features": round(t_feat - t0, 2), "heads": round(t_end - t_feat, 2), "total": round(t_end - t0, 2)},

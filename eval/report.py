@@ -21,20 +21,24 @@ from pipeline.io import atomic_output, write_bytes, write_json
 from . import stats
 from .command import Command, UsageError
 
-TASKS = {"grasp": ("top1_pct", ["top1_pct", "top5_pct", "top10_pct", "top1"]),
-         "refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"]),
+TASKS = {"grasp": ("top1_pct", ["top1_pct", "probe_top1_pct", "shift_top1_pct", "probe_shift_top1_pct",
+                               "probe_top1_pct_1of16", "probe_top1_pct_1of4"]),
+         "refer": ("acc", ["acc", "acc_free", "acc_touching", "acc_stacked"]),
          "control": ("success", ["success", "final_success"]),
          "imitate": ("credit", ["credit", "success", "which_task", "distractor_credit"]),
          "intent": ("contrast", ["contrast", "spearman", "win_rate"])}
-BASELINES = {"grasp": ["oracle", "random", "prior", "chance"],
-             "refer": ["oracle", "random", "mean-box", "random-object", "newest-object"],
+PAPER_PROTOCOL = {"refer": ("acc25", ["acc25", "acc25_free", "acc25_touching", "acc25_stacked"])}  # rows without `acc`
+BASELINES = {"grasp": ["oracle", "random", "pixels", "prior", "chance"],
+             "refer": ["oracle", "random", "pixels", "mean-box", "random-object", "newest-object"],
              "control": ["oracle", "random"],
              "imitate": ["oracle", "random", "language-blind"],
              "intent": ["oracle", "random", "time"]}
 SAMPLES = {"grasp": "head seeds", "refer": "head seeds", "control": "policy seeds", "imitate": "policy seeds",
            "intent": "episodes"}
 LABELS = {"top1_pct": "Top-1 %", "top5_pct": "Top-5 %", "top10_pct": "Top-10 %", "top1": "Top-1",
-          "acc25": "acc@0.25", "acc25_free": "free", "acc25_touching": "touching", "acc25_stacked": "stacked",
+          "probe_top1_pct": "probe Top-1 %", "shift_top1_pct": "shift Top-1 %", "probe_shift_top1_pct": "probe shift",
+          "probe_top1_pct_1of16": "probe 1/16 labels", "probe_top1_pct_1of4": "probe 1/4 labels",
+          "acc": "acc", "acc_free": "free", "acc_touching": "touching", "acc_stacked": "stacked", "acc25": "acc@0.25", "acc25_free": "free", "acc25_touching": "touching", "acc25_stacked": "stacked",
           "success": "success", "final_success": "final success", "credit": "credit", "which_task": "which task",
           "distractor_credit": "distractor credit", "contrast": "contrast", "spearman": "Spearman",
           "win_rate": "win rate"}
@@ -95,9 +99,9 @@ def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: 
              "over the shared test items, 5 %); = : not distinguishable from it. Baselines are listed below the "
              "models.", ""]
     for task, rows in report.items():
-        headline, metrics = TASKS[task]
+        headline, metrics = columns(task, rows)
         metrics = [m for m in metrics if any(m in row for row in rows.values())]
-        lines += [f"## {task}", "", notes[task], ""]
+        lines += [f"## {task}{gate_heading(calibrations.get(task))}", "", notes[task], ""]
         lines.append("| row | " + " | ".join(LABELS[m] for m in metrics) + " | n | vs random | note |")
         lines.append("|---|" + "---|" * (len(metrics) + 3))
         for name, row in rows.items():
@@ -124,6 +128,25 @@ def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: 
             if f"calibration-{task}" in figures:
                 lines += [f"![calibration {task}]({figures[f'calibration-{task}']})", ""]
     return "\n".join(lines) + "\n"
+
+
+def columns(task: str, rows: dict) -> tuple[str, list[str]]:
+    """The task's headline and columns; refer rows of the paper protocol (no `acc`) get its own."""
+    headline, metrics = TASKS[task]
+    if task in PAPER_PROTOCOL and not any(headline in row for row in rows.values()):
+        return PAPER_PROTOCOL[task]
+    return headline, metrics
+
+
+def gate_heading(cal: dict | None) -> str:
+    """' — sensitive: ... MDD ...' from a calibration's gate, or ' — BLIND' when it fails."""
+    if not cal or "gate" not in cal.get("checks", {}):
+        return ""
+    gates, mdd = cal["checks"]["gate"], cal.get("detectable_by_metric", {})
+    parts = [f"{LABELS.get(g, g)} {'yes' if v['sensitive'] else 'no'}"
+             + (f", MDD {mdd[g]['difference']:.3f}" if g in mdd else "") for g, v in gates.items()]
+    verdict = "sensitive" if cal["checks"]["sensitive"] else "BLIND (the calibration gate failed)"
+    return f" — {verdict} ({'; '.join(parts)})"
 
 
 def _figure_setup():
@@ -165,7 +188,7 @@ def _finish(plt, fig, ax, ylabel: str, title: str, path: Path) -> None:
 def task_figure(task: str, rows: dict, path: Path) -> None:
     """Bar chart of the headline metric with CI whiskers; baselines as horizontal reference lines."""
     plt = _figure_setup()
-    headline = TASKS[task][0]
+    headline = columns(task, rows)[0]
     models = [r for r in rows if r not in BASELINES[task]]
     fig, ax = plt.subplots(figsize=(max(4.0, 0.6 * len(models) + 2.5), 3.4))
     means, err = _whiskers([rows[r][headline] for r in models])
@@ -194,12 +217,19 @@ def _task_note(task: str, rows: dict) -> str:
     where = f" on `{d['data']['root']}`" if isinstance(d.get("data"), dict) and "root" in d["data"] else ""
     unit = {"grasp": "test images", "refer": "test images", "control": "held-out episodes per seed",
             "imitate": "evaluation episodes per seed", "intent": "episodes"}[task]
-    return f"Profile `{d.get('profile', '?')}`, {groups} {unit}{where}; n = {SAMPLES[task]}."
+    extra = ""
+    if d.get("protocol") == "select":
+        extra = (f" Protocol `select`: choose the named object among the image's ({d['candidates']['mean']} on "
+                 f"average); chance (mean 1 / N) {d['chance']['acc']:.3f}.")
+    elif task == "grasp" and d.get("n_shift"):
+        extra = (f" Probe: closed-form ridge on the patch tokens (one fit, n = 1); shift: {d['n_shift']} images of "
+                 f"unseen camera poses and textures.")
+    return f"Profile `{d.get('profile', '?')}`, {groups} {unit}{where}; n = {SAMPLES[task]}.{extra}"
 
 
 def _row_note(task: str, d: dict) -> str:
     flags = (["collapsed head"] if d.get("collapsed") else []) + \
-            ([f"language: {d['fusion']}"] if d.get("fusion") else [])
+            ([f"language: {d['fusion']}"] if d.get("fusion") else []) + (["sentence-blind"] if d.get("blind") else [])
     if task in ("control", "imitate") and "language" in d:
         flags.append(f"language: {d['language'] or 'none'}")
     if task == "imitate" and d.get("blind_model"):
@@ -209,10 +239,11 @@ def _row_note(task: str, d: dict) -> str:
 
 def build(results: Path, calibration: Path, out: Path) -> dict:
     report, sig, notes, cals, figures = {}, {}, {}, {}, {}
-    for task, (headline, metrics) in TASKS.items():
+    for task in TASKS:
         rows = load_rows(results / task)
         if not rows:
             continue
+        headline, metrics = columns(task, {n: r["metrics"] for n, r in rows.items()})
         report[task] = {name: {m: row["metrics"][m] for m in metrics if m in row["metrics"]}
                         for name, row in rows.items()}
         sig[task] = versus_random(rows, headline)

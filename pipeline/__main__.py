@@ -39,6 +39,9 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("proxy-grasp", help="an evaluation proxy: cluttered bins in the ARC suction-grasping layout")
     p.add_argument("--n-train", type=int, default=48, help="training images (default %(default)s)")
     p.add_argument("--n-test", type=int, default=16, help="test images (default %(default)s)")
+    p.add_argument("--n-shift", type=int, default=0,
+                   help="shifted test images (shift-split.txt): an unseen camera pose and striped, saturated "
+                        "objects; 0 writes none (default %(default)s)")
     q = sub.add_parser("proxy-refer", help="an evaluation proxy: tabletop sequences in the OCID-Ref layout")
     q.add_argument("--sequences", type=int, default=12,
                    help="tabletop sequences, split whole into train/val/test; at least 3 (default %(default)s)")
@@ -116,7 +119,8 @@ def run(a: argparse.Namespace) -> None:
               f"-> {s['out']}")
     elif a.stage == "proxy-grasp":
         from .proxies.grasp import generate
-        print(json.dumps(generate(a.out, n_train=a.n_train, n_test=a.n_test, seed=a.seed, workers=a.workers),
+        print(json.dumps(generate(a.out, n_train=a.n_train, n_test=a.n_test, n_shift=a.n_shift, seed=a.seed,
+                                  workers=a.workers),
                          sort_keys=True, default=str))
     elif a.stage == "proxy-refer":
         from .proxies.refer import generate

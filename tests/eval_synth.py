@@ -21,12 +21,13 @@ def _rects(rng, n, W=640, H=480, size=(60, 140)):
     return out
 
 
-def write_arc(root: Path, n_train: int = 8, n_test: int = 3, seed: int = 0) -> Path:
-    """Rectangles whose interiors are positive, table negative, a 255 band at the rectangle edges."""
+def write_arc(root: Path, n_train: int = 8, n_test: int = 3, seed: int = 0, n_shift: int = 0) -> Path:
+    """Rectangles whose interiors are positive, table negative, a 255 band at the rectangle edges;
+    `n_shift` more images in shift-split.txt."""
     rng = np.random.default_rng(seed)
     for d in ("color-input", "label"):
         (root / d).mkdir(parents=True, exist_ok=True)
-    ids = [f"{i:06d}" for i in range(n_train + n_test)]
+    ids = [f"{i:06d}" for i in range(n_train + n_test + n_shift)]
     for i in ids:
         img = np.full((480, 640, 3), 128, np.uint8)
         lab = np.zeros((480, 640), np.uint8)
@@ -37,12 +38,15 @@ def write_arc(root: Path, n_train: int = 8, n_test: int = 3, seed: int = 0) -> P
         Image.fromarray(img).save(root / "color-input" / f"{i}.png")
         Image.fromarray(lab, mode="L").save(root / "label" / f"{i}.png")
     (root / "train-split.txt").write_text("\n".join(ids[:n_train]) + "\n")
-    (root / "test-split.txt").write_text("\n".join(ids[n_train:]) + "\n")
+    (root / "test-split.txt").write_text("\n".join(ids[n_train:n_train + n_test]) + "\n")
+    if n_shift:
+        (root / "shift-split.txt").write_text("\n".join(ids[n_train + n_test:]) + "\n")
     return root
 
 
 def write_ocid(root: Path, scenes: tuple[int, int, int] = (4, 3, 3), seed: int = 0) -> Path:
-    """Scenes of 3 coloured boxes; one expression per box ("the red box"); takes spread over 0-20."""
+    """Scenes of 3 coloured boxes; one expression per box ("the red box"); takes spread over 0-20;
+    OCID's 16-bit instance labels beside each image (ids in drawing order)."""
     rng = np.random.default_rng(seed)
     n = 0
     for split, count in zip(("train", "val", "test"), scenes):
@@ -51,14 +55,18 @@ def write_ocid(root: Path, scenes: tuple[int, int, int] = (4, 3, 3), seed: int =
             take = [0, 12, 18][s % 3] if split != "train" else int(rng.integers(0, 21))
             scene = f"SYN/table/top/seq{split}{s:02d}/rgb/result_{take:02d}.png"
             img = np.full((480, 640, 3), 128, np.uint8)
+            label = np.zeros((480, 640), np.uint16)
             names = rng.permutation(list(COLOURS))[:3]
-            for name, (x, y, w, h) in zip(names, _rects(rng, 3)):
+            for k, (name, (x, y, w, h)) in enumerate(zip(names, _rects(rng, 3)), 1):
                 img[y:y + h, x:x + w] = COLOURS[name]
+                label[y:y + h, x:x + w] = k
                 records[str(n)] = {"scene_path": scene, "sentence": f"the {name} box", "take_id": take,
                                    "bbox": json.dumps([x, y, x + w, y + h])}
                 n += 1
             path = root / "OCID-dataset" / scene
             path.parent.mkdir(parents=True, exist_ok=True)
             Image.fromarray(img).save(path)
+            (path.parent.parent / "label").mkdir(parents=True, exist_ok=True)
+            Image.fromarray(label).save(path.parent.parent / "label" / path.name)
         (root / f"{split}_expressions.json").write_text(json.dumps(records))
     return root

@@ -69,9 +69,9 @@ def tiny_repro(tmp_path_factory, request) -> tuple[Path, str, subprocess.Popen |
     set_params(work, sample__clips=8, index__epochs=2, decode__clips_per_shard=2,
                pretrain__models=["v-gen", "r-r3m-vit"],                    # the two the intent stage scores
                episodic__models=["v-gen"],                                 # (first, current) frame pairs
-               proxy__grasp__n_train=7, proxy__grasp__n_test=2, proxy__refer__sequences=3,
+               proxy__grasp__n_train=7, proxy__grasp__n_test=2, proxy__grasp__n_shift=2, proxy__refer__sequences=3,
                evaluate__models=["v-gen", "r-r3m-vit"], evaluate__released=["r-r3m-vit"], evaluate__seeds=2,
-               evaluate__baselines__grasp=["oracle", "random", "prior"], evaluate__baselines__refer=["oracle", "random", "mean-box"],
+               evaluate__baselines__grasp=["oracle", "random", "prior"], evaluate__baselines__refer=["oracle", "random", "random-object"],
                calibrate__seeds=1, calibrate__noise="1",   # oracle and random reused from the baseline runs
                episodic__blind="v-gen",
                episodic__control_args="--tasks button-press-topdown --demos-per-task 2 --steps 20 "
@@ -113,7 +113,7 @@ def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
     work, out, _ = tiny_repro
     for stage in ("sample", "ingest", "decode", "index", "tokenize", "embed", "pretrain@v-gen", "proxy-grasp",
                   "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
-                  "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@mean-box", "calibrate@grasp",
+                  "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@random-object", "evaluate-blind@v-gen-refer", "calibrate@grasp",
                   "calibrate@refer", "report", "intent", "control@v-gen", "control-baseline@oracle",
                   "control-baseline@random", "imitate@v-gen", "imitate-baseline@oracle", "imitate-baseline@random",
                   "imitate-blind"):
@@ -123,10 +123,11 @@ def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
     assert (work / "runs" / "v-gen" / "export" / "model.safetensors").is_file()
     shown = sh(work, *DVC, "metrics", "show").stdout
     assert "runs/v-gen/metrics.json" in shown and "results/eval/grasp/v-gen/metrics.json" in shown
-    assert "acc25.mean" in shown and "top1_pct.mean" in shown and "v-gen.contrast.mean" in shown
+    assert "acc.mean" in shown and "top1_pct.mean" in shown and "probe_shift_top1_pct.mean" in shown and "v-gen.contrast.mean" in shown
     report = json.loads((work / "results" / "report.json").read_text())
     assert set(report["grasp"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "prior"}
-    assert set(report["refer"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "mean-box"}
+    assert set(report["refer"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "v-gen-blind", "r-r3m-vit-blind",
+                                    "oracle", "random", "random-object"}
     assert set(report["control"]) == {"v-gen", "oracle", "random"}
     assert set(report["imitate"]) == {"v-gen", "oracle", "random", "language-blind"}
     assert set(report["intent"]) == {"v-gen", "oracle", "random", "time"}

@@ -49,14 +49,6 @@ def test_object_boxes_read_the_label_image(tmp_path):
 
 def test_cli_runs_every_baseline_with_intervals(tmp_path):
     arc, ref = write_arc(tmp_path / "arc", n_train=6, n_test=3), write_ocid(tmp_path / "ocid")
-    for split in ("train", "val", "test"):                   # write_ocid draws no label images: add them
-        for rec in json.loads((ref / f"{split}_expressions.json").read_text()).values():
-            path = ocid.label_path(ref / "OCID-dataset" / rec["scene_path"])
-            path.parent.mkdir(parents=True, exist_ok=True)
-            lab = np.array(Image.open(path)) if path.is_file() else np.zeros((480, 640), np.uint16)
-            x1, y1, x2, y2 = json.loads(rec["bbox"])
-            lab[y1:y2, x1:x2] = lab.max() + 1
-            Image.fromarray(lab.astype(np.uint16)).save(path)
     results = {}
     for task, root, names in (("grasp", arc, ("prior", "chance")),
                               ("refer", ref, ("mean-box", "random-object", "newest-object"))):

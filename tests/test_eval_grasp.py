@@ -1,6 +1,9 @@
 """ARC loader (real layout, every malformed-input case) and the pooled suction precision metric."""
 from __future__ import annotations
 
+import hashlib
+import shutil
+
 import numpy as np
 import pytest
 import torch
@@ -10,6 +13,7 @@ from eval.grasp import data as arc
 from eval.grasp.metrics import PooledPrecision, gaussian_kernel, positive_map
 from eval.images import DataError
 from eval_synth import write_arc
+from pipeline.io import sha256_file
 
 
 @pytest.fixture
@@ -31,6 +35,56 @@ def test_loads_the_real_layout_with_reference_preprocessing(arc_root):
     lab = np.array(Image.open(arc_root / "label" / "000000.png"))
     expect = np.round(lab[::8, ::8].astype(float) * 2 / 255)
     assert np.array_equal(ds.train.labels[0, 10:70].numpy(), expect)
+
+
+def add_shift_split(root, ids=("000008", "000009")):
+    """A shift split of copies of train images under new ids (what the MuJoCo proxy writes)."""
+    for n, i in enumerate(ids):
+        for sub in ("color-input", "label"):
+            if not (root / sub / f"{i}.png").exists():
+                shutil.copy(root / sub / f"{n:06d}.png", root / sub / f"{i}.png")
+    (root / "shift-split.txt").write_text("".join(f"{i}\n" for i in ids))
+
+
+def test_no_shift_split_no_shift_and_the_digest_as_before(arc_root):
+    ds = arc.load(arc_root)
+    assert ds.shift is None
+    digest = hashlib.sha256()                  # the digest before shift splits existed: train, then test
+    for name, ids in (("train", ds.train.ids), ("test", ds.test.ids)):
+        digest.update(f"{name}:{sha256_file(arc_root / f'{name}-split.txt')}\n".encode())
+        for i in ids:
+            for p in (arc_root / "color-input" / f"{i}.png", arc_root / "label" / f"{i}.png"):
+                digest.update(f"{p.relative_to(arc_root)}:{sha256_file(p)}\n".encode())
+    assert ds.digest == digest.hexdigest()
+
+
+def test_shift_split_is_loaded_digested_and_cached(arc_root, tmp_path):
+    without = arc.load(arc_root).digest
+    add_shift_split(arc_root)
+    ds = arc.load(arc_root)
+    assert ds.shift.ids == ["000008", "000009"] and ds.shift.images.shape == (2, 3, 224, 224)
+    assert torch.equal(ds.shift.labels, ds.train.labels[:2]) and ds.test.ids == ["000006", "000007"]
+    assert ds.digest != without and ds.digest == arc.content_digest(
+        arc_root, {name: arc.read_split(arc_root / f"{name}-split.txt") for name in ("train", "test", "shift")})
+    first = arc.load(arc_root, cache=tmp_path / "cache")
+    again = arc.load(arc_root, cache=tmp_path / "cache")          # from the stored tensors
+    assert len(list((tmp_path / "cache" / "grasp-data").iterdir())) == 1
+    for loaded in (first, again):
+        assert loaded.digest == ds.digest and loaded.shift.ids == ds.shift.ids
+        for k in ("images", "labels", "inside"):
+            assert torch.equal(getattr(loaded.shift, k), getattr(ds.shift, k))
+    (arc_root / "shift-split.txt").unlink()
+    plain = arc.load(arc_root, cache=tmp_path / "cache")          # another digest: stored beside, without shift
+    assert plain.shift is None and plain.digest == without
+    assert arc.load(arc_root, cache=tmp_path / "cache").shift is None
+
+
+@pytest.mark.parametrize("other, name", [("000001", "train-split.txt"), ("000006", "test-split.txt")])
+def test_shift_ids_in_another_split_name_both_files(arc_root, other, name):
+    add_shift_split(arc_root, ("000008", other))
+    with pytest.raises(DataError) as e:
+        arc.load(arc_root)
+    assert f"ids in both {name} and shift-split.txt" in str(e.value) and str(arc_root) in str(e.value)
 
 
 def test_digest_changes_with_content(arc_root):

@@ -1,4 +1,6 @@
+import json
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -10,12 +12,21 @@ from pipeline.proxies import grasp
 
 N_TRAIN, N_TEST, SEED = 3, 2, 7
 IDS = [f"{i:06d}" for i in range(N_TRAIN + N_TEST)]
+N_SHIFT = 3
+SHIFT_IDS = [f"{i:06d}" for i in range(N_TRAIN + N_TEST, N_TRAIN + N_TEST + N_SHIFT)]
+PARAMETERS_WITHOUT_SHIFT = {"version", "n_train", "n_test", "seed", "width", "height"}   # as before the shift split
 
 
 @pytest.fixture(scope="module")
 def proxy(tmp_path_factory):
     out = tmp_path_factory.mktemp("arc")
     return out, grasp.generate(out, n_train=N_TRAIN, n_test=N_TEST, seed=SEED)
+
+
+@pytest.fixture(scope="module")
+def shifted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("arc-shift")
+    return out, grasp.generate(out, n_train=N_TRAIN, n_test=N_TEST, n_shift=N_SHIFT, seed=SEED)
 
 
 def read(path):
@@ -54,9 +65,14 @@ def test_layout_and_file_formats(proxy):
     assert not list(out.rglob("*.tmp-*"))
 
 
-def test_labels_keep_both_classes_after_consumer_downsampling(proxy):
-    out, _ = proxy
-    for i in IDS:
+def camera_angles(path):
+    """(degrees off vertical, azimuth in degrees of the camera seen from its target) of a camera-pose file."""
+    forward = np.loadtxt(path)[:3, 2]                        # OpenCV: +z is the optical axis
+    return math.degrees(math.acos(-forward[2])), math.degrees(math.atan2(-forward[1], -forward[0]))
+
+
+def assert_both_classes_after_consumer_downsampling(out, ids):
+    for i in ids:
         label = np.asarray(read(out / "label" / f"{i}.png"))
         assert set(np.unique(label)) <= {0, 128, 255}
         padded = np.full((640, 640), 255, np.uint8)            # padded to square, as the consumer does
@@ -65,6 +81,10 @@ def test_labels_keep_both_classes_after_consumer_downsampling(proxy):
         for grid in (np.asarray(square.resize((80, 80), Image.NEAREST)),
                      label[::8, ::8]):                      # PIL cell centres; cv2 / torch cell starts
             assert {0, 128} <= set(np.unique(grid)), i
+
+
+def test_labels_keep_both_classes_after_consumer_downsampling(proxy):
+    assert_both_classes_after_consumer_downsampling(proxy[0], IDS)
 
 
 def test_intrinsics_follow_fovy(proxy):
@@ -112,6 +132,79 @@ def test_complete_dataset_is_kept_and_interrupted_or_changed_one_regenerated(tmp
     grasp.generate(tmp_path, n_train=1, n_test=0, seed=SEED)
     assert (tmp_path / "test-split.txt").read_text() == ""
     assert not (tmp_path / "label" / "000001.png").exists(), "images of the earlier run removed"
+
+
+def test_without_shift_the_output_is_as_before(proxy):
+    out, summary = proxy
+    recorded = json.loads((out / grasp.MARKER).read_text())
+    assert set(recorded["parameters"]) == PARAMETERS_WITHOUT_SHIFT and "shift" not in summary
+    assert not (out / grasp.SHIFT_SPLIT).exists()
+
+
+def test_shift_split_leaves_train_and_test_bytes_alone(proxy, shifted):
+    out, summary = shifted
+    assert (out / grasp.SHIFT_SPLIT).read_text() == "".join(f"{i}\n" for i in SHIFT_IDS)
+    assert json.loads((out / grasp.MARKER).read_text())["parameters"]["n_shift"] == N_SHIFT
+    assert summary["shift"]["images"] == N_SHIFT and {k: summary[k] for k in proxy[1]} == proxy[1]
+    without_shift = {name: data for name, data in tree_bytes(out).items()
+                     if Path(name).stem not in SHIFT_IDS and name not in (grasp.MARKER, grasp.SHIFT_SPLIT)}
+    assert without_shift == {name: data for name, data in tree_bytes(proxy[0]).items() if name != grasp.MARKER}
+
+
+def test_shift_camera_poses_lie_outside_the_training_range(shifted):
+    out, _ = shifted
+    for i in IDS:
+        off_vertical, azimuth = camera_angles(out / "camera-pose" / f"{i}.txt")
+        assert 20 - 1e-6 <= off_vertical <= 35 + 1e-6 and -115 - 1e-6 <= azimuth <= -65 + 1e-6, i
+    for i in SHIFT_IDS:
+        off_vertical, azimuth = camera_angles(out / "camera-pose" / f"{i}.txt")
+        assert 40 - 1e-6 <= off_vertical <= 50 + 1e-6, i
+        assert min(abs(azimuth), 180 - abs(azimuth)) <= 25 + 1e-6, i      # the +x or -x end, never the -y side
+
+
+def test_shift_labels_keep_both_classes(shifted):
+    out, _ = shifted
+    assert sorted(p.stem for p in (out / "label").iterdir()) == IDS + SHIFT_IDS
+    assert_both_classes_after_consumer_downsampling(out, SHIFT_IDS)
+
+
+def object_looks(shift, seed):
+    """{object geom: (texture name or None, its texels [N, 3] or its rgb [1, 3] in 0-255)} of a scene."""
+    rng = np.random.default_rng(seed)
+    model = mujoco.MjModel.from_xml_string(grasp.scene_xml(rng, shift))
+    if shift:
+        grasp.paint_stripes(model, rng)
+    looks = {}
+    for g in np.flatnonzero(model.geom_bodyid > 0):
+        material = model.geom_matid[g]
+        texture = model.mat_texid[material, mujoco.mjtTextureRole.mjTEXROLE_RGB] if material >= 0 else -1
+        if texture < 0:
+            looks[g] = None, np.round(model.geom_rgba[g, None, :3] * 255)
+        else:
+            start, n = model.tex_adr[texture], model.tex_width[texture] * model.tex_height[texture] * 3
+            looks[g] = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TEXTURE, texture),
+                        model.tex_data[start:start + n].reshape(-1, 3).astype(float))
+    return looks
+
+
+def test_shift_objects_are_striped_in_saturated_hues_train_ones_never():
+    for seed in range(4):
+        for name, texels in object_looks(False, seed).values():
+            assert name is None or not name.startswith("stripes")
+            if name is None:                                   # plain: inside [0.05, 0.95]^3
+                assert (texels >= 0.05 * 255 - 1).all() and (texels <= 0.95 * 255 + 1).all()
+        for name, texels in object_looks(True, seed).values():
+            assert name.startswith("stripes")
+            colours = np.unique(texels, axis=0)
+            assert len(colours) == 2 and (colours.max(axis=1) == 255).all() and (colours.min(axis=1) == 0).all()
+            assert np.isin(texels, colours[0]).all(axis=1).mean() == pytest.approx(0.5, abs=0.2)
+
+
+def test_rerun_without_shift_removes_the_shift_split(tmp_path):
+    grasp.generate(tmp_path, n_train=1, n_test=1, n_shift=1, seed=SEED)
+    assert (tmp_path / grasp.SHIFT_SPLIT).read_text() == "000002\n"
+    grasp.generate(tmp_path, n_train=1, n_test=1, seed=SEED)
+    assert not (tmp_path / grasp.SHIFT_SPLIT).exists() and not (tmp_path / "label" / "000002.png").exists()
 
 
 @pytest.mark.parametrize("geom_type, size, point, normal", [

@@ -123,7 +123,8 @@ def test_cli_writes_metrics_and_loads_checkpoints(datasets, tmp_path):
     assert eval_main(["grasp", "--model", str(folder), "--data", str(arc_root), "--out", str(tmp_path / "g"),
                       "--folds", "2", "--n-val", "2", *common]) == 0
     m = json.loads((tmp_path / "g" / "metrics.json").read_text())
-    assert set(m) == {"top1_pct", "top5_pct", "top10_pct", "top1"} and m["top1"]["n"] == 5
+    assert {"top1_pct", "top5_pct", "top10_pct", "top1"} <= set(m) and m["top1"]["n"] == 5
+    assert m["probe_top1_pct"]["n"] == 1
     d = json.loads((tmp_path / "g" / "details.json").read_text())
     assert d["config"]["folds"] == 2 and d["config"]["seed"] == 7 and d["data"]["sha256"]
     assert [s["seed"] for s in d["seeds"]] == [7, 1007, 2007, 3007, 4007]

@@ -77,8 +77,11 @@ def test_plugins_run_grasp_with_every_grid_extractor_and_profile(spec, extra, da
     code, out = cli("grasp", spec, data[1], tmp_path, *extra)
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics) == {"top1_pct", "top5_pct", "top10_pct", "top1"}
-    assert all(m["n"] == 2 and m["ci95"][0] <= m["mean"] <= m["ci95"][1] for m in metrics.values())
+    assert set(metrics) == {"top1_pct", "top5_pct", "top10_pct", "top1", "probe_top1_pct", "probe_top1_pct_1of16",
+                            "probe_top1_pct_1of4"}
+    assert all(m["n"] == (1 if k.startswith("probe") else 2) for k, m in metrics.items())
+    assert all(m["ci95"][0] <= m["mean"] <= m["ci95"][1] for k, m in metrics.items()
+               if not k.startswith("probe_top1_pct_1of"))     # a 1-image few-label fit may select no pixel (None)
     details = json.loads((out / "details.json").read_text())
     assert details["model"] == spec and details["featurizer"].startswith(spec)
 

@@ -1,7 +1,9 @@
 """The MuJoCo OCID-Ref proxy (`pipeline.proxies.refer`, with `.tabletop` and `.expressions`): OCID-Ref's record
-format and layout, boxes tight on the segmentation, every sentence picking out one object by a check
-written here independently of the generator's, byte-identical reruns, and sequence-disjoint splits
-with every clutter level in val/test."""
+format and layout, boxes tight on the segmentation and at least 2x2 ViT patches at the evaluation's
+224 px, at least 12 expressions an image, every sentence picking out one object and every attribute
+it names of its referent shared by another visible object (checks written here independently of the
+generator's), the sentence-type distribution in proxy.json, byte-identical reruns, and
+sequence-disjoint splits with every clutter level in val/test."""
 import json
 import re
 from collections import Counter
@@ -16,9 +18,12 @@ from pipeline.proxies import expressions as E, refer as R, tabletop as T
 
 SEQUENCES, SEED = 3, 3
 FIELDS = {"seq_id", "scene_id", "take_id", "scene_path", "sequence_path", "sub_dataset", "instance_id",
-          "scene_instance", "class", "class_instance", "new_class", "sentence", "tokens", "bbox", "sentence_type"}
+          "scene_instance", "class", "class_instance", "new_class", "sentence", "tokens", "bbox", "sentence_type",
+          "distractors"}
 SIZE_OF_WORD = {word: size for size, words in E.SIZE_WORDS.items() for word in words}
 NOUNS = {"object", "thing", "one"}
+MIN_EXPRESSIONS = 12
+MIN_BOX_640, MIN_BOX_224 = 96, 32   # 2 x 2 patches of 16 px at 224 px; the 640x480 image shrinks by 3
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +68,8 @@ def test_images_are_640x480_rgb_pngs_at_their_scene_path(dataset):
     assert len(paths) == summary["images"]  # every take is referred to
 
 
-def test_boxes_are_tight_on_the_segmentation_and_show_the_named_colour(dataset):
+def test_boxes_are_tight_on_the_segmentation_span_2x2_patches_and_show_the_named_colour(dataset):
+    from eval.refer.data import box_to_224
     out, _, records = dataset
     names = list(T.COLOURS)
     palette = np.array([T.COLOURS[n] for n in names], dtype=float)
@@ -72,9 +78,11 @@ def test_boxes_are_tight_on_the_segmentation_and_show_the_named_colour(dataset):
         rgb = cv2.imread(str(path))[..., ::-1]
         label = cv2.imread(str(path).replace("/rgb/", "/label/"), cv2.IMREAD_UNCHANGED)
         mask = label == r["instance_id"]
-        assert mask.sum() >= T.MIN_PIXELS
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        assert json.loads(r["bbox"]) == [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1]
+        box = [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1]
+        assert json.loads(r["bbox"]) == box
+        assert box[2] - box[0] >= MIN_BOX_640 and box[3] - box[1] >= MIN_BOX_640, r
+        assert min(box_to_224(tuple(int(v) for v in box))[2:]) >= MIN_BOX_224, r
         median = np.median(rgb[mask].astype(float), axis=0)
         assert names[np.linalg.norm(palette - median, axis=1).argmin()] == r["new_class"].split()[1]
 
@@ -88,13 +96,58 @@ def test_every_sentence_picks_out_exactly_one_visible_object(dataset):
     for r in records["val"].values():
         by_take.setdefault(r["take_id"], []).append(r)
     checked = set()
-    for take in T.simulate_sequence(seq, seed=SEED):
+    for take in T.simulate_sequence(seq, seed=SEED, accept=E.describable):
         stored = cv2.imread(str(out / "OCID-dataset" / R.image_path(seq, take.take_id)))[..., ::-1]
         assert np.array_equal(stored, take.rgb)
         for r in by_take[take.take_id]:
             assert referents(take, r) == [r["instance_id"]], r["sentence"]
             checked.add(r["sentence_type"])
     assert {"colour_shape", "left_of", "on_top_of", "nearest"} <= checked
+
+
+def test_every_image_has_at_least_12_expressions(dataset):
+    _, summary, records = dataset
+    per_image = Counter(r["scene_path"] for r in all_records(records))
+    assert len(per_image) == SEQUENCES * T.TAKES and min(per_image.values()) >= MIN_EXPRESSIONS
+    assert summary["expressions_per_image"]["min"] == min(per_image.values())
+
+
+def test_every_named_attribute_of_the_referent_is_shared_by_another_visible_object(dataset):
+    """Re-simulates the scenes for the objects' attributes, takes the visible objects from the stored
+    label images, and parses each sentence for what it names of its referent (landmarks exempt)."""
+    out, _, records = dataset
+    by_image = {}
+    for r in all_records(records):
+        by_image.setdefault((r["seq_id"], r["take_id"]), []).append(r)
+    for seq in range(SEQUENCES):
+        for take in T.simulate_sequence(seq, seed=SEED, accept=E.describable):
+            path = out / "OCID-dataset" / R.image_path(seq, take.take_id).replace("/rgb/", "/label/")
+            ids, counts = np.unique(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), return_counts=True)
+            item = {o.instance_id: o.item for o in take.objects}
+            seen = {int(i) for i, n in zip(ids, counts) if i and n >= T.MIN_PIXELS}
+            for r in by_image[(seq, take.take_id)]:
+                assert item[r["instance_id"]].name == r["new_class"]
+                fields = parse(r["sentence"], r["sentence_type"])
+                named = {k: v for k, v in (noun_phrase(fields["target"]) if "target" in fields else fields).items()
+                         if k in ("colour", "size", "shape") and v is not None}
+                sharing = set()
+                for key, value in named.items():
+                    others = {i for i in seen - {r["instance_id"]} if getattr(item[i], key) == value}
+                    assert others, (r["sentence"], key)
+                    sharing |= others
+                assert r["distractors"] == sorted(sharing), r["sentence"]
+
+
+def test_proxy_json_carries_the_sentence_type_distribution_of_the_records(dataset):
+    out, summary, records = dataset
+    assert json.loads((out / R.MARKER).read_text())["summary"] == summary
+    counts = Counter(r["sentence_type"] for r in all_records(records))
+    assert summary["sentence_types"] == {t: counts[t] for t in E.PHRASINGS}
+    for split in R.SPLITS:
+        counts = Counter(r["sentence_type"] for r in records[split].values())
+        assert summary["splits"][split]["sentence_types"] == {t: counts[t] for t in E.PHRASINGS}
+    assert sum(summary["sentence_types"].values()) == summary["expressions"]
+    assert summary["box_short_side_patches_224"]["referents"]["min"] >= 2
 
 
 def referents(take, record):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -33,9 +34,11 @@ def test_report_json_has_every_row_with_intervals(results):
     assert list(report) == ["grasp"]
     assert set(report["grasp"]) == {"pixel_stats", "oracle", "random", "prior", "chance"}
     for row in report["grasp"].values():
-        assert set(row) == {"top1_pct", "top5_pct", "top10_pct", "top1"}
-        for m in row.values():
-            assert set(m) == {"mean", "ci95", "n"} and m["n"] == 2 and len(m["ci95"]) == 2
+        assert set(row) == {"top1_pct", "probe_top1_pct", "probe_top1_pct_1of16", "probe_top1_pct_1of4"}  # no shift split
+        for name, m in row.items():
+            assert set(m) == {"mean", "ci95", "n"} and len(m["ci95"]) == 2
+            assert m["n"] == (1 if name.startswith("probe") and row is not report["grasp"]["prior"]
+                              and row is not report["grasp"]["chance"] else 2)
 
 
 def test_report_markdown_marks_rows_against_random_and_embeds_figures(results):
@@ -46,6 +49,7 @@ def test_report_markdown_marks_rows_against_random_and_embeds_figures(results):
     marks = {line.split("|")[1].strip(): line.split("|")[-3].strip() for line in rows}
     assert marks["random"] == "" and all(marks[r] in ("▲", "▼", "=") for r in marks if r != "random")
     assert "report/grasp.png" in md and "report/calibration-grasp.png" in md and "Calibration (" in md
+    assert re.search(r"## grasp — (sensitive|BLIND)", md) and "MDD" in md
     for png in ("grasp.png", "calibration-grasp.png"):
         assert (results / "out" / "report" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -53,13 +57,16 @@ def test_report_markdown_marks_rows_against_random_and_embeds_figures(results):
 def test_calibration_records_the_ladder_checks_and_detectable_difference(results):
     cal = json.loads((results / "calibration" / "grasp" / "details.json").read_text())
     names = [r["name"] for r in cal["rungs"]]
-    assert names == ["oracle", "oracle+noise1", "oracle+noise4", "constant", "pixel-stats", "random", "prior"]
+    assert names == ["oracle", "oracle+noise1", "oracle+noise4", "constant", "position", "noise", "pixel-stats",
+                     "random", "prior"]
     reused = {r["name"] for r in cal["rungs"] if r["reused"]}
     assert reused == {"oracle", "random"}                          # the baseline runs, same configuration
     ran = json.loads((results / "eval" / "grasp" / "oracle" / "metrics.json").read_text())
     assert cal["rungs"][0]["metrics"] == ran
     assert cal["detectable"]["difference"] >= 0 and cal["detectable"]["test_groups"] == 3
-    assert set(cal["checks"]) >= {"monotone", "violations", "constant_at_blind_level", "oracle_above_random"}
+    assert set(cal["checks"]) >= {"monotone", "violations", "constant_at_blind_level", "oracle_above_random",
+                                  "sensitive", "gate"}
+    assert set(cal["checks"]["gate"]) == {"top1_pct", "probe_top1_pct"} == set(cal["detectable_by_metric"])
     assert (results / "calibration" / "grasp" / "calibration.png").is_file()
 
 
@@ -76,3 +83,15 @@ def test_ladder_order_check():
     bad = dict(good, **{"oracle+noise2": m(0.7, 0.65, 0.75)})
     c = checks("grasp", bad, [1, 2])
     assert not c["monotone"] and c["violations"] == ["oracle+noise2 (0.7) above oracle+noise1 (0.5) beyond their intervals"]
+
+
+def test_the_sensitivity_gate_needs_every_informative_rung_above_every_uninformative_one():
+    rows = {"oracle": m(0.8, 0.75, 0.85), "pixel-stats": m(0.3, 0.26, 0.34), "constant": m(0.2, 0.15, 0.25),
+            "position": m(0.21, 0.16, 0.24), "noise": m(0.2, 0.17, 0.23), "prior": m(0.21, 0.18, 0.24),
+            "random": m(0.22, 0.17, 0.27)}
+    for r in rows.values():
+        r["probe_top1_pct"] = r["top1_pct"]
+    c = checks("grasp", rows, [])
+    assert c["sensitive"] and c["gate"]["top1_pct"]["margin"] == 0.01
+    c = checks("grasp", dict(rows, position=m(0.25, 0.2, 0.27) | {"probe_top1_pct": rows["position"]["top1_pct"]}), [])
+    assert not c["sensitive"] and not c["gate"]["top1_pct"]["sensitive"] and c["gate"]["probe_top1_pct"]["sensitive"]

@@ -1,6 +1,7 @@
 """The ARC suction-based grasping dataset, read from its real layout with the reference preprocessing.
 
     <root>/train-split.txt, test-split.txt   one id per line
+    <root>/shift-split.txt                   optional (the MuJoCo proxy's test split under shift; real ARC has none)
     <root>/color-input/<id>.png              RGB 640x480
     <root>/label/<id>.png                    single-channel: 0 negative, 128 positive, 255 unlabelled
 
@@ -10,7 +11,9 @@ with 255 = unlabelled), classes c = round(2 v / 255) -> 0 neg, 1 pos, 2 ignore, 
 80 x 80 (nearest, as torch's interpolate picks src = floor(dst * scale)), image resized to 224. Examples
 whose 80 x 80 labels are all "ignore" are skipped, as the reference does, but listed in the results, not
 dropped silently. The loader refuses RGBA images, RGB labels, unknown label values, blank or duplicate
-split lines and missing files, naming the file.
+split lines, missing files and an id in two split files, naming the file. The shift split, when
+present, is read like the others and enters the digest and the cache; without it both are what they
+were before it existed.
 """
 from __future__ import annotations
 
@@ -35,6 +38,7 @@ from ..images import DataError, pad_square, read_rgb, resize_uint8
 LABEL_VALUES = (0, 128, 255)
 LABEL_RES, IMAGE_RES = 80, 224
 PREPROCESSING = "arc-v1:pad-square(0|255),nearest-80,bilinear-aa-224"
+SPLITS, SHIFT = ("train", "test"), "shift"          # SHIFT: optional, read only where its split file exists
 
 
 def find_root(root: str | Path) -> Path:
@@ -101,6 +105,7 @@ class ArcDataset:
     train: GraspSplit
     test: GraspSplit
     digest: str                   # sha256 over the split files and every image and label read
+    shift: GraspSplit | None = None   # shift-split.txt: a test split under shift; None where the file is absent
 
 
 def load_split(root: Path, ids: list[str], digest) -> GraspSplit:
@@ -130,10 +135,13 @@ def load(root: str | Path, cache: str | os.PathLike | None = None) -> ArcDataset
     """The dataset under `root`; with `cache` (a folder), the preprocessed tensors are kept there
     keyed by the content digest, so later runs on the same bytes skip decoding and resizing."""
     root = find_root(root)
-    ids = {name: read_split(root / f"{name}-split.txt") for name in ("train", "test")}
-    overlap = sorted(set(ids["train"]) & set(ids["test"]))
-    if overlap:
-        raise DataError(f"{root}: ids in both train-split.txt and test-split.txt: {overlap[:5]}")
+    names = SPLITS + ((SHIFT,) if (root / f"{SHIFT}-split.txt").is_file() else ())
+    ids = {name: read_split(root / f"{name}-split.txt") for name in names}
+    for n, first in enumerate(names):
+        for second in names[n + 1:]:
+            overlap = sorted(set(ids[first]) & set(ids[second]))
+            if overlap:
+                raise DataError(f"{root}: ids in both {first}-split.txt and {second}-split.txt: {overlap[:5]}")
     if cache is not None:
         digest = content_digest(root, ids)
         stored = Path(cache) / "grasp-data" / f"{digest}.safetensors"
@@ -141,22 +149,22 @@ def load(root: str | Path, cache: str | os.PathLike | None = None) -> ArcDataset
             return _read_stored(root, stored, digest)
     digest = hashlib.sha256()
     splits = {}
-    for name in ("train", "test"):
+    for name in names:
         digest.update(f"{name}:{sha256_file(root / f'{name}-split.txt')}\n".encode())
         splits[name] = load_split(root, ids[name], digest)
-    ds = ArcDataset(root, splits["train"], splits["test"], digest.hexdigest())
+    ds = ArcDataset(root, splits["train"], splits["test"], digest.hexdigest(), splits.get(SHIFT))
     if cache is not None:
         _store(ds, Path(cache) / "grasp-data" / f"{ds.digest}.safetensors")
     return ds
 
 
 def content_digest(root: Path, ids: dict[str, list[str]]) -> str:
-    """The digest `load` computes (split files, then each image and label in split order), without
-    decoding anything."""
+    """The digest `load` computes (split files, then each image and label in split order: train, test,
+    then shift where `ids` has it), without decoding anything."""
     digest = hashlib.sha256()
-    for name in ("train", "test"):
+    for name, split_ids in ids.items():
         digest.update(f"{name}:{sha256_file(root / f'{name}-split.txt')}\n".encode())
-        for i in ids[name]:
+        for i in split_ids:
             for p in (root / "color-input" / f"{i}.png", root / "label" / f"{i}.png"):
                 if not p.is_file():
                     raise DataError(f"missing {'image' if 'color' in p.parent.name else 'label'} {p}")
@@ -164,11 +172,18 @@ def content_digest(root: Path, ids: dict[str, list[str]]) -> str:
     return digest.hexdigest()
 
 
+def _splits(ds: ArcDataset) -> dict[str, GraspSplit]:
+    """The splits `ds` holds, by name, in `load`'s order."""
+    return {"train": ds.train, "test": ds.test, **({SHIFT: ds.shift} if ds.shift is not None else {})}
+
+
 def _store(ds: ArcDataset, path: Path) -> None:
+    splits = _splits(ds)
     tensors = {f"{name}.{k}": getattr(split, k).contiguous()
-               for name, split in (("train", ds.train), ("test", ds.test)) for k in ("images", "labels", "inside")}
-    meta = {"ids": json.dumps({"train": ds.train.ids, "test": ds.test.ids}),
-            "skipped": json.dumps({"train": ds.train.skipped, "test": ds.test.skipped}), "preprocessing": PREPROCESSING}
+               for name, split in splits.items() for k in ("images", "labels", "inside")}
+    meta = {"ids": json.dumps({name: split.ids for name, split in splits.items()}),
+            "skipped": json.dumps({name: split.skipped for name, split in splits.items()}),
+            "preprocessing": PREPROCESSING}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output(path) as tmp:
         save_file(tensors, str(tmp), metadata=meta)
@@ -182,5 +197,5 @@ def _read_stored(root: Path, path: Path, digest: str) -> ArcDataset:
         t = {k: f.get_tensor(k) for k in f.keys()}
     ids, skipped = json.loads(meta["ids"]), json.loads(meta["skipped"])
     splits = {name: GraspSplit(ids[name], t[f"{name}.images"], t[f"{name}.labels"], t[f"{name}.inside"], skipped[name])
-              for name in ("train", "test")}
-    return ArcDataset(root, splits["train"], splits["test"], digest)
+              for name in ids}
+    return ArcDataset(root, splits["train"], splits["test"], digest, splits.get(SHIFT))

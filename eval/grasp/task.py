@@ -8,9 +8,13 @@ Top-1 % precision ("p99") is kept; the seed's test numbers are those of the fold
 validation loss (as the reference's code does; its comment says p99). Each headline metric is reported
 as the mean over seeds with a 95 % interval (`eval/stats.py`) from per-image TP / FP counts.
 
-This module gives the head-task protocol (eval/protocol.py) its grasp parts; the trivial baselines
-(`eval/baselines.py`: prior, chance) skip features and heads and go through the same metric, seeds
-and interval.
+Beside the PUP head, the seedless closed-form probe (eval/grasp/probe.py) reads the same tokens:
+`probe_top1_pct`, its few-label points (`probe_top1_pct_1of16`, `_1of4`) and, where the dataset has a
+test split under shift (`shift-split.txt`, the proxy's unseen camera poses and textures), both heads'
+`shift_top1_pct` / `probe_shift_top1_pct`; the probe is one fit, so its intervals resample test
+images only (n = 1). This module gives the head-task protocol (eval/protocol.py) its grasp parts; the
+trivial baselines (`eval/baselines.py`: prior, chance) skip features and heads and go through the
+same metric, seeds and interval, their one map standing for both heads.
 """
 from __future__ import annotations
 
@@ -34,8 +38,12 @@ from ..oracle import grasp_oracle
 from ..protocol import HeadTask
 from . import data as arc
 from .metrics import IGNORE, LEVELS, PooledPrecision, positive_map
+from .probe import FEW, probe_runs
 
 HEADLINE = {"top1_pct": "p99", "top5_pct": "p95", "top10_pct": "p90", "top1": "top1"}   # name -> level
+SHIFTED = {"shift_top1_pct": "p99"}                                   # the PUP head on the shift split
+PROBE = {"probe_top1_pct": ("test", "p99"), "probe_shift_top1_pct": ("shift", "p99"),
+         **{f"probe_top1_pct_1of{k}": (f"test_1of{k}", "p99") for k in FEW}}   # name -> (probe run, level)
 
 
 @dataclass
@@ -83,10 +91,12 @@ def evaluate(adapter: nn.Module, table, ids: torch.Tensor, labels: torch.Tensor,
     return {"loss": float(segmentation_loss(logits, labels[ids])), **score(logits, labels[ids], inside[ids], cfg).compute()}
 
 
-def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, cfg: GraspConfig, seed: int) -> dict:
-    """One head seed over every fold: the selected fold's test scores and per-image counts."""
+def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, n_shift: int, cfg: GraspConfig,
+               seed: int) -> dict:
+    """One head seed over every fold: the selected fold's test (and shift) scores and per-image counts."""
     n_val = fold_size(n_train, cfg)
     test_ids = torch.arange(n_train, n_train + n_test)
+    shift_ids = torch.arange(n_train + n_test, n_train + n_test + n_shift)
     route = table.grid if cfg.route and cfg.extractor == "map" and table.grid is not None else None
     folds, chosen = [], None
     for k in range(cfg.folds):
@@ -109,29 +119,51 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, cfg
         q = positive_map(logits, cfg.reference_compat)
         where = inside[test_ids].all(0)
         fold["spread"] = round(prediction_spread(q[:, where], (labels[test_ids][:, where] == 1).float()), 4)
+        shifted = None
+        if n_shift:
+            shifted = score(predict(adapter, t, shift_ids, cfg.eval_batch_size), labels[shift_ids], inside[shift_ids], cfg)
+            fold["shift"] = {k: shifted.compute()[k] for k in LEVELS}
         folds.append(fold)
         if chosen is None or val["loss"] < chosen[0]["validation"]["loss"]:
-            chosen = (fold, scored)
-    fold, scored = chosen
+            chosen = (fold, scored, shifted)
+    fold, scored, shifted = chosen
+    counts = by_headline(scored)
+    if shifted is not None:
+        counts.update({name: shifted.counts()[level] for name, level in SHIFTED.items()})
     return {"seed": seed, "selected_fold": fold["fold"], "test": {k: fold["test"][k] for k in LEVELS},
+            **({"shift": fold["shift"]} if shifted is not None else {}),
             "spread": fold["spread"], "collapsed": fold["spread"] < COLLAPSED, "routed": route is not None,
-            "folds": folds, "counts": by_headline(scored), "n_val": n_val}
+            "folds": folds, "counts": counts, "n_val": n_val}
+
+
+def probe(table, data: "GraspData", cfg: GraspConfig) -> dict:
+    """The closed-form probe's counts (one fit) and its choices: validation on the first fold's images."""
+    n_val = fold_size(data.n_train, cfg)
+    tests = {"test": torch.arange(data.n_train, data.n_train + data.n_test)}
+    if data.n_shift:
+        tests["shift"] = torch.arange(data.n_train + data.n_test, data.n_train + data.n_test + data.n_shift)
+    out = probe_runs(table, data.labels, data.inside, torch.arange(n_val, data.n_train), torch.arange(n_val), tests)
+    scored = out.pop("scored")
+    counts = {name: scored[run].counts()[level] for name, (run, level) in PROBE.items() if run in scored}
+    return {"counts": counts, "details": {**out, "test": {run: s.compute() for run, s in scored.items()}}}
 
 
 class GraspData:
-    """The ARC-layout set under `root`, train then test images in one index space."""
+    """The ARC-layout set under `root`, train, test and (where present) shift images in one index space."""
 
     def __init__(self, root, cache=None):
         self.ds = ds = arc.load(root, cache=cache_root(cache))
         self.root, self.digest, self.groups = ds.root, ds.digest, ds.test.ids
+        self.splits = [ds.train, ds.test] + ([ds.shift] if ds.shift is not None else [])
         self.n_train, self.n_test = len(ds.train.ids), len(ds.test.ids)
-        self.labels = torch.cat([ds.train.labels, ds.test.labels])
-        self.inside = torch.cat([ds.train.inside, ds.test.inside])
-        self.about = f"{self.n_train} train / {self.n_test} test images"
+        self.n_shift = len(ds.shift.ids) if ds.shift is not None else 0
+        self.labels = torch.cat([s.labels for s in self.splits])
+        self.inside = torch.cat([s.inside for s in self.splits])
+        self.about = f"{self.n_train} train / {self.n_test} test / {self.n_shift} shift images"
 
 
 def grasp_features(model, data: GraspData, cfg: GraspConfig, cache, pathway):
-    images = torch.cat([data.ds.train.images, data.ds.test.images])
+    images = torch.cat([s.images for s in data.splits])
     prompt = GRASP_PROMPT if model.accepts_language else None
     table, path, hit = features("grasp", model, items=len(images), load_item=lambda i: (images[i], prompt),
                                 index=range(len(images)), texts=None, data_digest=data.digest,
@@ -141,12 +173,21 @@ def grasp_features(model, data: GraspData, cfg: GraspConfig, cache, pathway):
 
 
 def baseline_runs(name: str, data: GraspData, cfg: GraspConfig, seeds: list[int]) -> list[dict]:
+    """A baseline's one map per image stands for both heads (and every few-label point: prior is
+    image-blind, and fitting it to fewer labels can only lose)."""
     test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
+    shift_ids = torch.arange(data.n_train + data.n_test, data.n_train + data.n_test + data.n_shift)
     runs = []
     for seed in seeds:
         scored = score(grasp_logits(name, data.ds.train.labels, data.n_test, seed), data.labels[test_ids],
                        data.inside[test_ids], cfg)
-        runs.append({"seed": seed, "test": scored.compute(), "counts": by_headline(scored)})
+        counts = by_headline(scored)
+        counts.update({name_: counts["top1_pct"] for name_, (run, _) in PROBE.items() if run.startswith("test")})
+        if data.n_shift:
+            shifted = score(grasp_logits(name, data.ds.train.labels, data.n_shift, seed + 1), data.labels[shift_ids],
+                            data.inside[shift_ids], cfg)
+            counts["shift_top1_pct"] = counts["probe_shift_top1_pct"] = shifted.counts()["p99"]
+        runs.append({"seed": seed, "test": scored.compute(), "counts": counts})
     return runs
 
 
@@ -154,8 +195,9 @@ def details(data: GraspData, cfg: GraspConfig, pathway) -> dict:
     chance = PooledPrecision()
     test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
     chance.update(torch.zeros(data.n_test, 80, 80), data.labels[test_ids], data.inside[test_ids])
-    return {"chance_precision": chance.chance(), "n_train": data.n_train, "n_test": data.n_test,
-            "skipped_unlabelled": {"train": data.ds.train.skipped, "test": data.ds.test.skipped},
+    return {"chance_precision": chance.chance(), "n_train": data.n_train, "n_test": data.n_test, "n_shift": data.n_shift,
+            "skipped_unlabelled": {"train": data.ds.train.skipped, "test": data.ds.test.skipped,
+                                   **({"shift": data.ds.shift.skipped} if data.n_shift else {})},
             "selection": {"epoch": f"best validation {cfg.select_epoch}", "fold": "min validation loss"}}
 
 
@@ -164,8 +206,8 @@ def describe(r: dict) -> str:
                      f"test p99 {f['test']['p99']:.3f}" for f in r["folds"])
 
 
-TASK = HeadTask("grasp", GraspConfig, HEADLINE, GraspData, grasp_features,
-                lambda d: (d.labels, d.inside, d.n_train, d.n_test), train_seed, baseline_runs, details, describe,
-                oracle=lambda root: grasp_oracle(arc.load(root)), baselines=GRASP)
+TASK = HeadTask("grasp", GraspConfig, HEADLINE, GraspData, grasp_features, lambda d: (d.labels, d.inside, d.n_train, d.n_test, d.n_shift), train_seed,
+                baseline_runs, details, describe, oracle=lambda root: grasp_oracle(arc.load(root)), baselines=GRASP,
+                closed_form=probe)
 run = functools.partial(protocol.run, TASK)
 COMMAND = Command(__doc__, (HeadOptions, GraspConfig), functools.partial(run_heads, TASK))

@@ -14,7 +14,8 @@ grasp:                    # one validation fold (the reference: five); more epoc
   lr: 0.003
   folds: 1
   route: true
-refer:                    # refer boxes predicted as offsets from the training mean box
+refer:                    # refer by selection (eval/refer/select.py): the proxy's objects are the candidates
+  protocol: select        # (box regression, the paper's protocol, stays the default of real OCID-Ref: --protocol paper)
   resolution: 224
   width: 64
   map_heads: 4
@@ -22,7 +23,7 @@ refer:                    # refer boxes predicted as offsets from the training m
   precision: auto
   epochs: 4
   batch_size: 64
-  box_norm: true
+  box_norm: true          # paper protocol only: boxes predicted as offsets from the training mean box
 control:                  # one task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds,
   tasks: [button-press-topdown]   # 800 steps evaluated at 400 and 800 on 3 episodes of at most 100 steps
   cameras: [corner]       # at 128 px: ~65 s a tiny ViT on 2 cores, the oracle ~15 s

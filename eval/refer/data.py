@@ -45,6 +45,7 @@ class Expression:
     sentence: str
     box: tuple[int, int, int, int]      # x1, y1, x2, y2 in image pixels
     take_id: int
+    kind: str | None = None             # the record's `sentence_type` (the proxy's; real OCID-Ref has none)
 
     @property
     def clutter(self) -> int:
@@ -75,7 +76,9 @@ def parse_record(sid: str, rec, where: str) -> Expression:
     W, H = IMAGE_SIZE
     if not (0 <= x1 < x2 <= W and 0 <= y1 < y2 <= H):
         raise DataError(f"{at}: bbox {box} is not x1 < x2 <= {W}, y1 < y2 <= {H}")
-    return Expression(str(sid), rec["scene_path"], rec["sentence"], (x1, y1, x2, y2), take)
+    kind = rec.get("sentence_type")
+    return Expression(str(sid), rec["scene_path"], rec["sentence"], (x1, y1, x2, y2), take,
+                      kind if isinstance(kind, str) and kind else None)
 
 
 def read_split(root: Path, split: str) -> list[Expression]:
@@ -127,13 +130,10 @@ def object_boxes(image: Path) -> list[tuple[int, tuple[int, int, int, int]]]:
     if label.ndim != 2 or (label.shape[1], label.shape[0]) != IMAGE_SIZE:
         raise DataError(f"{path}: expected a single-channel {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} label image, "
                         f"got shape {label.shape}")
-    out = []
-    for i in np.unique(label):
-        if i == 0:
-            continue
-        ys, xs = np.nonzero(label == i)
-        out.append((int(i), box_to_224((int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1))))
-    return out
+    from scipy import ndimage     # here: scipy costs ~0.5 s to import, and only selection reads labels
+    return [(i, box_to_224((sx.start, sy.start, sx.stop, sy.stop)))
+            for i, found in enumerate(ndimage.find_objects(label.astype(np.int64)), 1) if found is not None
+            for sy, sx in [found]]
 
 
 @dataclass

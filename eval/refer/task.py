@@ -1,5 +1,10 @@
-"""Referring-expression harness: frozen features of (image, expression) -> MAP (1 latent) -> MLP ->
-(x, y, w, h), Huber loss; per head seed, the epoch with the best validation total accuracy is tested.
+"""Referring-expression harness, two protocols (`--protocol`):
+
+- paper (the default, as the reference on real OCID-Ref): frozen features of (image, expression) ->
+  MAP (1 latent) -> MLP -> (x, y, w, h), Huber loss; per head seed, the epoch with the best validation
+  total accuracy at IoU 0.25 is tested;
+- select: the image's annotated objects are the candidates and a head picks the named one
+  (eval/refer/select.py); metric `acc`, per clutter level and sentence type, chance beside it.
 
 Language-taking backbones encode each (image, expression) pair; vision-only ones encode each image
 once and get the expression from the frozen language pathway (see eval/featurizer.py), fused as
@@ -19,14 +24,15 @@ import torch.nn.functional as F
 
 from .. import protocol
 from ..baselines import REFER, refer_boxes
-from ..command import Command
+from ..command import Command, UsageError
 from ..driver import HeadOptions, run_heads
 from ..features import features, standardized
 from ..fit import COLLAPSED, FitConfig, fit, predict, prediction_spread
 from ..heads import Adapter, BoxHead, Pooler
-from ..oracle import refer_oracle
+from ..oracle import refer_oracle, refer_select_oracle
 from ..protocol import HeadTask
 from . import data as ocid
+from . import select
 from .metrics import GroundingAccuracy
 
 HEADLINE = {"acc25": ("total_acc25", None), "acc25_free": ("free_acc25", 0),     # name -> (test key, clutter split)
@@ -38,6 +44,8 @@ class ReferConfig(FitConfig):       # the reference's 10 epochs of batch 512
     language: str = "minilm"        # the language pathway for backbones without language
     fusion: Literal["concat", "tokens"] = "concat"   # vision-only backbones: sentence vector after pooling (paper l.972) or text tokens before
     box_norm: bool = False          # predict offsets in training-box standard deviations (eval/heads.BoxHead)
+    protocol: Literal["paper", "select"] = "paper"   # paper: regress the box; select: choose among the image's objects
+    blind: bool = False             # select only: no sentence reaches backbone or head (the sentence-blind baseline)
 
 
 def box_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -158,5 +166,31 @@ TASK = HeadTask("refer", ReferConfig, {name: key for name, (key, _) in HEADLINE.
                 lambda root, cache: Split(ocid.load(root)), refer_features, lambda sp: (sp,), train_seed, baseline_runs, details, describe,
                 oracle=lambda root: refer_oracle(ocid.load(root), ocid.load_image, ocid.box_to_224),
                 baselines=REFER, language=True)
-run = functools.partial(protocol.run, TASK)
-COMMAND = Command(__doc__, (HeadOptions, ReferConfig), functools.partial(run_heads, TASK))
+SELECT = HeadTask("refer", ReferConfig, {name: key for name, (key, _) in select.HEADLINE.items()},
+                  lambda root, cache: select.SelectData(Split(ocid.load(root))), select.select_features,
+                  lambda d: (d.inputs(),), select.train_seed, select.baseline_runs, select.details, select.describe,
+                  oracle=lambda root: refer_select_oracle(select.SelectData(Split(ocid.load(root))), ocid.load_image,
+                                                          ocid.label_path),
+                  baselines=("random-object", "newest-object"), language=True)
+
+
+def task_of(cfg: ReferConfig | None) -> HeadTask:
+    """The protocol's parts: `cfg.protocol` picks box regression (paper) or selection."""
+    if cfg is not None and cfg.blind and cfg.protocol != "select":
+        raise UsageError("--blind applies to --protocol select (the paper protocol has no sentence-blind head)")
+    return SELECT if cfg is not None and cfg.protocol == "select" else TASK
+
+
+def run(model, data_root, cfg: ReferConfig | None = None, **kw) -> dict:
+    return protocol.run(task_of(cfg), model, data_root, cfg, **kw)
+
+
+def main(opts: HeadOptions, cfg: ReferConfig) -> int:
+    task = task_of(cfg)
+    if task is SELECT and opts.model == "mean-box":
+        raise UsageError("--model mean-box predicts a box; --protocol select chooses an object: "
+                         "use random-object or newest-object")
+    return run_heads(task, opts, cfg)
+
+
+COMMAND = Command(__doc__, (HeadOptions, ReferConfig), main)

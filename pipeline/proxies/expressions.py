@@ -3,10 +3,15 @@ pick out one object of a `Take` (attributes, spatial relations, superlatives), i
 `PHRASINGS`, kept only when the sentence is unambiguous.
 
 A candidate is kept only if it picks out exactly one object among the *visible* objects of that
-image (at least one pixel in the segmentation), and its referent and landmark are *referable* (at
-least `tabletop.MIN_PIXELS` pixels). Barely visible objects can be seen, so a person reading the
-sentence would have to rule them out too: they count as distractors but are never referred to; fully
-occluded ones cannot confuse anyone looking at the image, so they are ignored. Relations are checked
+image (at least one pixel in the segmentation), and its referent and landmark are *referable* (a
+visible box of at least `tabletop.MIN_BOX` px each way: 2x2 patches at the evaluation's 224 px).
+Smaller visible objects can be seen, so a person reading the sentence would have to rule them out
+too: they count as distractors but are never referred to; fully occluded ones cannot confuse anyone
+looking at the image, so they are ignored. No single word may give the referent away: every
+attribute a sentence names of its referent (in a relation or superlative, of its target phrase;
+landmark phrases are exempt) is shared by another *noticeable* visible object (`tabletop.MIN_PIXELS`),
+its `distractors`. This rules out ``colour_object`` and ``shape`` ("the red object" is true of one
+object only if no other is red), so they are never chosen; their phrasings stay for the vocabulary. Relations are checked
 asymmetrically: the referent must satisfy the relation clearly (the strict test) while any other
 object that satisfies it even loosely makes the expression ambiguous, so borderline cases are
 dropped rather than guessed. Left/right are the image's left/right (projected object centres).
@@ -21,10 +26,10 @@ import numpy as np
 
 from .tabletop import TOUCH_STRICT, Item, SeenObject, Take
 
-EXPRESSIONS_PER_IMAGE = 4
+EXPRESSIONS_PER_IMAGE = 12
 SIZE_WORDS = {"small": ("small", "little"), "large": ("large", "big")}
 TOUCH_LOOSE = 0.01            # m: surface distance that might be called touching (`TOUCH_STRICT`: clearly)
-LR_MARGIN, LR_SLACK = 30.0, 20.0          # px: clearly left of / could be called left of
+LR_MARGIN, LR_SLACK = 48.0, 32.0          # px: clearly left of / could be called left of (objects >= 96 px)
 NEAR_MARGIN = 0.03            # m by which the nearest (farthest) object must beat the runner-up
 
 PHRASINGS = {
@@ -61,6 +66,9 @@ class Description:
     def fits(self, item: Item) -> bool:
         return all(v is None or v == getattr(item, k) for k, v in
                    (("colour", self.colour), ("size", self.size), ("shape", self.shape)))
+
+    def named(self) -> dict[str, str]:
+        return {k: v for k, v in (("colour", self.colour), ("size", self.size), ("shape", self.shape)) if v}
 
     def phrase(self, rng: np.random.Generator) -> str:
         words = [_size_word(self.size, rng)] if self.size else []
@@ -102,9 +110,11 @@ SUPERLATIVES: dict[str, tuple[Callable[[SeenObject], float], float]] = {
 
 # --- choosing expressions -----------------------------------------------------------------------------
 
-def describe(take: Take, rng: np.random.Generator, templates_used: Counter) -> list[tuple[str, str, SeenObject]]:
-    """Up to EXPRESSIONS_PER_IMAGE (sentence_type, sentence, referent), spread over the referents of the
-    image and over the templates, balanced by `templates_used` (updated) so rare relations get their turn."""
+def describe(take: Take, rng: np.random.Generator,
+             templates_used: Counter) -> list[tuple[str, str, SeenObject, list[int]]]:
+    """Up to EXPRESSIONS_PER_IMAGE (sentence_type, sentence, referent, distractor ids), spread over the
+    referents of the image and over the templates, balanced by `templates_used` (updated) so rare
+    relations get their turn."""
     candidates = [c for target in take.objects if target.referable for c in _candidates(take, target)]
     ranks = rng.permutation(len(candidates))
     per_target: Counter = Counter()
@@ -114,19 +124,25 @@ def describe(take: Take, rng: np.random.Generator, templates_used: Counter) -> l
         best = min(remaining, key=lambda i: (per_target[candidates[i][2].instance_id],
                                              templates_used[candidates[i][0]], ranks[i]))
         remaining.remove(best)
-        sentence_type, fields, target = candidates[best]
+        sentence_type, fields, target, description = candidates[best]
         per_target[target.instance_id] += 1
         templates_used[sentence_type] += 1
         words = {key: value.phrase(rng) if isinstance(value, Description) else value for key, value in fields.items()}
         if "size" in words:
             words["size"] = _size_word(words["size"], rng)
         template = PHRASINGS[sentence_type][rng.integers(len(PHRASINGS[sentence_type]))]
-        chosen.append((sentence_type, template.format(**words).lower(), target))
+        chosen.append((sentence_type, template.format(**words).lower(), target, _distractors(take, target, description)))
     return chosen
 
 
-def _candidates(take: Take, target: SeenObject) -> list[tuple[str, dict, SeenObject]]:
-    """Every (sentence_type, template fields, target) that picks out `target` alone in `take`."""
+def describable(take: Take) -> bool:
+    """Whether `take` has EXPRESSIONS_PER_IMAGE distinct expressions to give."""
+    return sum(len(_candidates(take, o)) for o in take.objects if o.referable) >= EXPRESSIONS_PER_IMAGE
+
+
+def _candidates(take: Take, target: SeenObject) -> list[tuple[str, dict, SeenObject, Description]]:
+    """Every (sentence_type, template fields, target, what it names of the target) that picks out
+    `target` alone in `take` and names nothing of it that another object does not share."""
     item, found = target.item, []
     attribute_templates = {
         "colour_shape": Description(colour=item.colour, shape=item.shape),
@@ -136,9 +152,9 @@ def _candidates(take: Take, target: SeenObject) -> list[tuple[str, dict, SeenObj
         "shape": Description(shape=item.shape),
     }
     for sentence_type, description in attribute_templates.items():
-        if _matches(take.visible, description) == [target]:
+        if _matches(take.visible, description) == [target] and _shared(take, target, description):
             fields = {"colour": item.colour, "size": item.size, "shape": item.shape}
-            found.append((sentence_type, fields, target))
+            found.append((sentence_type, fields, target, description))
 
     target_descriptions = [Description(shape=item.shape), Description(colour=item.colour),
                            Description(colour=item.colour, shape=item.shape)]
@@ -152,15 +168,17 @@ def _candidates(take: Take, target: SeenObject) -> list[tuple[str, dict, SeenObj
             for description in target_descriptions:
                 fitting = [o for o in _matches(take.visible, description) if o is not landmark
                            and relation(take, o, landmark, False)]
-                if fitting == [target]:
-                    found.append((sentence_type, {"target": description, "landmark": landmark_description}, target))
+                if fitting == [target] and _shared(take, target, description):
+                    found.append((sentence_type, {"target": description, "landmark": landmark_description}, target,
+                                  description))
                     break
 
     for sentence_type, (key, margin) in SUPERLATIVES.items():
         for description in (Description(), Description(shape=item.shape), Description(colour=item.colour)):
             ranked = sorted(_matches(take.visible, description), key=key)
-            if len(ranked) >= 2 and ranked[0] is target and key(ranked[1]) - key(target) >= margin:
-                found.append((sentence_type, {"target": description}, target))
+            if (len(ranked) >= 2 and ranked[0] is target and key(ranked[1]) - key(target) >= margin
+                    and _shared(take, target, description)):
+                found.append((sentence_type, {"target": description}, target, description))
                 break
     return found
 
@@ -174,6 +192,19 @@ def _naming(take: Take, obj: SeenObject) -> Description | None:
         if _matches(take.visible, description) == [obj]:
             return description
     return None
+
+
+def _shared(take: Take, target: SeenObject, description: Description) -> bool:
+    """Each attribute `description` names is also that of some other noticeable visible object."""
+    return all(any(getattr(o.item, k) == v for o in take.visible if o is not target and o.noticeable)
+               for k, v in description.named().items())
+
+
+def _distractors(take: Take, target: SeenObject, description: Description) -> list[int]:
+    """Instance ids of the other noticeable visible objects sharing an attribute the sentence names."""
+    named = description.named()
+    return [o.instance_id for o in take.visible if o is not target and o.noticeable
+            and any(getattr(o.item, k) == v for k, v in named.items())]
 
 
 def _matches(objects: list[SeenObject], description: Description) -> list[SeenObject]:

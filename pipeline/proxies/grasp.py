@@ -3,6 +3,7 @@ ARC's exact layout, so the grasp-affordance evaluation runs end to end without t
 annotated data:
 
     train-split.txt, test-split.txt         one six-digit id per line
+    shift-split.txt                         only with n_shift > 0: the shifted test split (below), ids after test's
     color-input/<id>.png                    RGB;  color-background/<id>.png: same camera, empty tote
     depth-input/<id>.png                    uint16, depth along the optical axis in 0.1 mm (depth-background alike)
     label/<id>.png                          L: 0 negative, 128 positive (suctionable), 255 neutral
@@ -14,6 +15,21 @@ sphere, capsule, ellipsoid; random sizes, colours, some checker/gradient texture
 orientations from 3-6 columns at random places over the tote and settled by 3 s of physics. The camera looks at the tote from 20-35 degrees
 off vertical with jittered azimuth, distance, target and roll; fovy is fixed (`CAMERA_FOVY_DEG`). The
 background images are the same camera with the objects moved out of view.
+
+Shift split (``n_shift`` images, ``shift-split.txt``; real ARC has none): a test set under a shift the
+head never saw in training. Scenes, physics and the label rule are the same; two things change:
+
+* camera pose: 40-50 degrees off vertical (train/test: 20-35) and looking along the tote's long axis,
+  from its +x or -x end (azimuth 0 or 180 +- 25 degrees; train/test: the -y side, -90 +- 25), so the
+  tote, its walls and the light fall differently in the frame.
+* object looks: every object wears a stripe texture (train/test objects are plain or checker/gradient;
+  no stripes anywhere) of two fully saturated complementary hues (HSV s = v = 1: a channel at 0 and
+  one at 1), while train/test plain colours are drawn inside [0.05, 0.95]^3. (Train/test colours
+  cover every hue, so the disjoint part is the texture kind and full saturation, not the hue.)
+
+Shift images draw from a random stream of their own (last paragraph) and take the ids after test's:
+the train/test files are byte-identical with or without them, and with n_shift = 0 the output,
+``proxy.json`` included, is what it was before the split existed.
 
 Label rule, per pixel, from the rendered depth and per-geom segmentation (no annotation involved):
 
@@ -30,13 +46,13 @@ Label rule, per pixel, from the rendered depth and per-geom segmentation (no ann
   objects and 0-2 random rectangles per image.
 
 Tilt is measured from world up rather than from the camera ray because the camera is 20-35 degrees
-off vertical: horizontal tops sit 20-35 degrees (up to ~57 at the far image edge) off the ray, so a
+(shift: 40-50) off vertical: horizontal tops sit 20-35 degrees (up to ~57 at the far image edge) off the ray, so a
 ray-relative threshold would label flat tops positive only in the near half of the image.
 
 The consumer pads each label map to a square and resizes it to 80x80 with NEAREST, dropping images
 whose labels are all neutral; a scene whose sampled labels lack 0 or 128 is redrawn with the next
-attempt's seed. Everything is derived from ``np.random.default_rng([seed, index, attempt])``, so the
-same arguments give byte-identical files.
+attempt's seed (shift images alike). Everything is derived from ``np.random.default_rng([seed, index,
+attempt])`` (shift images: with ``SHIFT_STREAM`` appended), so the same arguments give byte-identical files.
 """
 from __future__ import annotations
 
@@ -67,6 +83,15 @@ CONSUMER_GRID = 80
 
 CAMERA = "view"
 CAMERA_FOVY_DEG = 45.0
+CAMERA_TILT_DEG = (20.0, 35.0)      # off vertical, train/test
+CAMERA_AZIMUTH_DEG = -90.0          # the -y side of the tote, train/test
+CAMERA_AZIMUTH_JITTER_DEG = 25.0
+SHIFT_TILT_DEG = (40.0, 50.0)
+SHIFT_AZIMUTHS_DEG = (0.0, 180.0)   # the +x and -x ends of the tote
+SHIFT_STREAM = 1                    # last seed word of shift images: a stream train/test never use
+SHIFT_SPLIT = "shift-split.txt"
+STRIPE_PERIOD_TEXELS = (3, 7)       # texels per stripe, [low, high), on a 32-texel cube face
+OBJECT_TEXTURE_RES = 32
 TOTE_INNER_HALF = (0.28, 0.20)      # metres
 TOTE_WALL_HEIGHT = 0.16             # above the table
 TOTE_WALL_HALF_THICKNESS = 0.01
@@ -100,15 +125,18 @@ class Sample:
     pose: np.ndarray
 
 
-def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, width: int = 640,
+def generate(out: Path, *, n_train: int = 48, n_test: int = 16, n_shift: int = 0, seed: int = 0, width: int = 640,
              height: int = 480, workers: int = 1) -> dict:
     """Write the dataset to `out` and return its summary; skips when `out` already holds a complete one
     made with the same parameters (the marker file is written last, so an interrupted run regenerates).
     Images are rendered by `workers` processes; each derives from its own seed, so any count gives the
-    same bytes."""
+    same bytes. `n_shift` > 0 adds the shift split (module docstring); only then is it a parameter,
+    so markers of runs without it stay valid."""
     out = Path(out)
     parameters = {"version": GENERATOR_VERSION, "n_train": n_train, "n_test": n_test, "seed": seed,
                   "width": width, "height": height}
+    if n_shift:
+        parameters["n_shift"] = n_shift
     marker = out / MARKER
     recorded = finished_summary(marker, parameters)
     if recorded is not None:
@@ -116,45 +144,59 @@ def generate(out: Path, *, n_train: int = 48, n_test: int = 16, seed: int = 0, w
     for sub in SUBDIRS:
         (out / sub).mkdir(parents=True, exist_ok=True)
 
-    ids = [f"{i:06d}" for i in range(n_train + n_test)]
-    label_counts = np.zeros(3, dtype=np.int64)
-    redraws = 0
-    jobs = [(out, seed, index, width, height) for index in range(len(ids))]
-    for attempt, counts in parallel_map(_render_and_write, jobs, workers, chunksize=8):
-        redraws += attempt
-        label_counts += counts
+    first_shift = n_train + n_test
+    ids = [f"{i:06d}" for i in range(first_shift + n_shift)]
+    label_counts = np.zeros((2, 3), dtype=np.int64)        # rows: train + test, shift
+    redraws = [0, 0]
+    jobs = [(out, seed, index, width, height, index >= first_shift) for index in range(len(ids))]
+    for index, (attempt, counts) in enumerate(parallel_map(_render_and_write, jobs, workers, chunksize=8)):
+        redraws[index >= first_shift] += attempt
+        label_counts[int(index >= first_shift)] += counts
     _remove_stale(out, ids)
     write_bytes(out / "train-split.txt", "".join(f"{i}\n" for i in ids[:n_train]).encode())
-    write_bytes(out / "test-split.txt", "".join(f"{i}\n" for i in ids[n_train:]).encode())
+    write_bytes(out / "test-split.txt", "".join(f"{i}\n" for i in ids[n_train:first_shift]).encode())
+    if n_shift:
+        write_bytes(out / SHIFT_SPLIT, "".join(f"{i}\n" for i in ids[first_shift:]).encode())
+    else:
+        (out / SHIFT_SPLIT).unlink(missing_ok=True)         # of an earlier run: its images are gone
 
-    fractions = label_counts / max(1, label_counts.sum())
-    label_fraction = {name: round(float(f), 6) for name, f in zip(("negative", "positive", "neutral"), fractions)}
-    summary = {"train": n_train, "test": n_test, "redraws": redraws, "label_fraction": label_fraction}
+    summary = {"train": n_train, "test": n_test, "redraws": redraws[0], "label_fraction": _fractions(label_counts[0])}
+    if n_shift:
+        summary["shift"] = {"images": n_shift, "redraws": redraws[1], "label_fraction": _fractions(label_counts[1])}
     write_json(marker, {"parameters": parameters, "summary": summary}, indent=2, sort_keys=False)
     return summary
 
 
-def _render_and_write(job: tuple[Path, int, int, int, int]) -> tuple[int, np.ndarray]:
+def _fractions(counts: np.ndarray) -> dict[str, float]:
+    fractions = counts / max(1, counts.sum())
+    return {name: round(float(f), 6) for name, f in zip(("negative", "positive", "neutral"), fractions)}
+
+
+def _render_and_write(job: tuple[Path, int, int, int, int, bool]) -> tuple[int, np.ndarray]:
     """Render image `index`, write its files; (redraws, label counts). Runs in a worker process."""
-    out, seed, index, width, height = job
-    sample, attempt = render_labelled(seed, index, width, height)
+    out, seed, index, width, height, shift = job
+    sample, attempt = render_labelled(seed, index, width, height, shift)
     _write_sample(out, f"{index:06d}", sample)
     return attempt, np.array([np.count_nonzero(sample.label == v) for v in (NEGATIVE, POSITIVE, NEUTRAL)])
 
 
-def render_labelled(seed: int, index: int, width: int, height: int) -> tuple[Sample, int]:
-    """One image whose labels survive the consumer's downsampling, and the attempt that produced it."""
+def render_labelled(seed: int, index: int, width: int, height: int, shift: bool = False) -> tuple[Sample, int]:
+    """One image whose labels survive the consumer's downsampling, and the attempt that produced it;
+    `shift`: a shift-split image, from its own random stream."""
     for attempt in range(MAX_ATTEMPTS):
-        rng = np.random.default_rng([seed, index, attempt])
-        sample = render_scene(rng, width, height)
+        rng = np.random.default_rng([seed, index, attempt, SHIFT_STREAM] if shift else [seed, index, attempt])
+        sample = render_scene(rng, width, height, shift)
         if all(np.isin([NEGATIVE, POSITIVE], grid).all() for grid in consumer_grids(sample.label)):
             return sample, attempt
     raise RuntimeError(f"image {index}: no scene with both positive and negative labels in {MAX_ATTEMPTS} attempts")
 
 
-def render_scene(rng: np.random.Generator, width: int, height: int) -> Sample:
-    """Build, settle and render one random tote scene, then label it."""
-    model = mujoco.MjModel.from_xml_string(scene_xml(rng))
+def render_scene(rng: np.random.Generator, width: int, height: int, shift: bool = False) -> Sample:
+    """Build, settle and render one random tote scene, then label it; `shift`: the shift split's
+    camera and object looks (module docstring)."""
+    model = mujoco.MjModel.from_xml_string(scene_xml(rng, shift))
+    if shift:
+        paint_stripes(model, rng)
     data = mujoco.MjData(model)
     for _ in range(SETTLE_STEPS):
         mujoco.mj_step(model, data)
@@ -169,9 +211,10 @@ def render_scene(rng: np.random.Generator, width: int, height: int) -> Sample:
     return Sample(frame.rgb, frame.depth, background.rgb, background.depth, label, intrinsics, pose)
 
 
-def scene_xml(rng: np.random.Generator) -> str:
+def scene_xml(rng: np.random.Generator, shift: bool = False) -> str:
     """MJCF of a tote on a table, a jittered camera and 5-15 primitives stacked in columns above the tote
-    (columns, so that no two start interpenetrating) at random places (`drop_columns`)."""
+    (columns, so that no two start interpenetrating) at random places (`drop_columns`). With `shift`,
+    the shift camera, and every object gets a placeholder ``stripes<i>`` texture for `paint_stripes`."""
     hx, hy = TOTE_INNER_HALF
     wall_half_z = TOTE_WALL_HEIGHT / 2
     t = TOTE_WALL_HALF_THICKNESS
@@ -201,9 +244,16 @@ def scene_xml(rng: np.random.Generator) -> str:
         column_tops[column] = z + radius
         quat = rng.normal(size=4)
         quat /= np.linalg.norm(quat)
+        if shift:
+            assets.append(f'<texture name="stripes{i}" type="cube" builtin="flat" rgb1="1 1 1" '
+                          f'width="{OBJECT_TEXTURE_RES}" height="{OBJECT_TEXTURE_RES}"/>')
+            assets.append(f'<material name="object{i}" texture="stripes{i}"/>')
+            bodies.append(f'<body pos="{_floats((x, y, z))}" quat="{_floats(quat)}"><freejoint/>'
+                          f'<geom type="{shape}" size="{_floats(size)}" material="object{i}"/></body>')
+            continue
         colour = rng.uniform(0.05, 0.95, 3)
         if rng.random() < 0.25:
-            assets.append(_texture(f"object{i}", "cube", rng, colour, 32))
+            assets.append(_texture(f"object{i}", "cube", rng, colour, OBJECT_TEXTURE_RES))
             assets.append(f'<material name="object{i}" texture="object{i}"/>')
             look = f'material="object{i}"'
         else:
@@ -222,10 +272,34 @@ def scene_xml(rng: np.random.Generator) -> str:
     <geom name="table" type="plane" size="2 2 0.1" material="table"/>
     <geom name="tote-floor" type="box" pos="0 0 {TOTE_BASE / 2}" size="{hx} {hy} {TOTE_BASE / 2}" material="floor"/>
     {walls}
-    {_camera_xml(rng)}
+    {_camera_xml(rng, shift)}
     {''.join(bodies)}
   </worldbody>
 </mujoco>"""
+
+
+def paint_stripes(model: mujoco.MjModel, rng: np.random.Generator) -> None:
+    """Fill every ``stripes<i>`` cube texture of `model` (before a renderer uploads it) with stripes of
+    two complementary, fully saturated hues at a random period and direction: a texture kind and
+    palette the train/test images never use. MJCF has no stripe builtin, hence writing `tex_data`."""
+    for tex in range(model.ntex):
+        if not mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TEXTURE, tex).startswith("stripes"):
+            continue
+        width, height, channels = model.tex_width[tex], model.tex_height[tex], model.tex_nchannel[tex]
+        hue = rng.uniform(0, 1)
+        colours = np.array([_saturated(hue), _saturated(hue + 0.5)])
+        period = int(rng.integers(*STRIPE_PERIOD_TEXELS))
+        along_row, along_column = [(1, 0), (0, 1), (1, 1), (1, -1)][int(rng.integers(4))]
+        rows, cols = np.mgrid[:height, :width]
+        phase = ((rows % width) * along_row + cols * along_column) // period % 2   # per face (faces stack in rows)
+        texels = np.round(colours[phase] * 255).astype(np.uint8)
+        start = model.tex_adr[tex]
+        model.tex_data[start:start + width * height * channels] = texels[..., :channels].reshape(-1)
+
+
+def _saturated(hue: float) -> np.ndarray:
+    """RGB in [0, 1] of `hue` (turns) at full saturation and value."""
+    return np.clip(np.abs((hue * 6 + np.array([0.0, 4.0, 2.0])) % 6 - 3) - 1, 0, 1)
 
 
 def drop_columns(rng: np.random.Generator) -> list[np.ndarray]:
@@ -341,9 +415,16 @@ def _move_objects_out_of_view(model: mujoco.MjModel, data: mujoco.MjData) -> Non
     mujoco.mj_forward(model, data)
 
 
-def _camera_xml(rng: np.random.Generator) -> str:
-    """A camera on the -y side of the tote, 20-35 deg from vertical, looking at a jittered target."""
-    tilt, azimuth, roll = np.radians([rng.uniform(20, 35), -90 + rng.uniform(-25, 25), rng.uniform(-5, 5)])
+def _camera_xml(rng: np.random.Generator, shift: bool = False) -> str:
+    """A camera on the -y side of the tote, 20-35 deg from vertical, looking at a jittered target;
+    `shift`: at the +x or -x end, 40-50 deg from vertical."""
+    if shift:
+        tilt_range, centre = SHIFT_TILT_DEG, SHIFT_AZIMUTHS_DEG[int(rng.integers(len(SHIFT_AZIMUTHS_DEG)))]
+    else:
+        tilt_range, centre = CAMERA_TILT_DEG, CAMERA_AZIMUTH_DEG
+    jitter = CAMERA_AZIMUTH_JITTER_DEG
+    tilt, azimuth, roll = np.radians([rng.uniform(*tilt_range), centre + rng.uniform(-jitter, jitter),
+                                      rng.uniform(-5, 5)])
     distance = rng.uniform(0.6, 0.72)
     target = np.array([*rng.uniform(-0.03, 0.03, 2), TOTE_BASE])
     position = target + distance * np.array(

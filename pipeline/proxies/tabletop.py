@@ -4,7 +4,13 @@ which is all that `pipeline.proxies.expressions` needs to describe them.
 
 Scenes follow OCID's recording protocol: per sequence a fixed camera looks at a tabletop from the
 front at 45 degrees, objects are added one at a time and the scene is imaged after each addition,
-21 takes in all. OCID-Ref's clutter levels are defined by `take_id`, so the placement follows them:
+21 takes in all. Every object must stay readable by a ViT at the evaluation's 224 px: seen alone,
+even a small one at the back spans `MIN_BOX` px (2x2 patches there), so the camera is narrow and
+close and only about 8 objects fit in view at once. Hence the departures from OCID: take 0 already
+shows `START_OBJECTS` (placed free), at most `MAX_OBJECTS` are on the table, and before an object
+is added to a full table (or one with no room for it) the earliest-placed object that carries
+nothing is taken away; each take still adds one new object. OCID-Ref's clutter levels are defined
+by `take_id`, so the placement of the new object follows them:
 
 * takes 0-9 (``free``): the new object goes to a random spot at least `FREE_CLEARANCE` from the others;
 * takes 10-16 (``touching``): it is slid against an existing object until their surfaces are
@@ -13,9 +19,12 @@ front at 45 degrees, objects are added one at a time and the scene is imaged aft
   and kept only if physics settles it there, lifted off the table; otherwise the state is restored
   and another (spare object, base) pair is tried, then a touching placement, then a free one.
 
-Physics settles after every addition. The objects of a sequence come from a pool drawn up front
-(colour x shape x size, duplicates allowed, so relations are often needed to tell objects apart);
-pool objects not on the table are parked behind the camera without gravity.
+Every object lies inside the image (`_in_view`). Physics settles after every change. The objects of
+a sequence come from a pool drawn up front from a small per-sequence attribute set
+(`SEQUENCE_ATTRIBUTES`: 3 colours x 3 shapes x 2 sizes, each combination once per shuffled round),
+so attributes are shared and a sentence needs more than one word to pick its object out; pool
+objects not on the table are parked behind the camera without gravity. A take the caller's
+`accept` rejects (the proxy: fewer than 12 distinct expressions to give) is undone and redrawn.
 """
 from __future__ import annotations
 
@@ -31,7 +40,10 @@ import mujoco  # noqa: E402
 
 TAKES = 21
 CLUTTER_LEVELS = {"free": range(0, 10), "touching": range(10, 17), "stacked": range(17, 21)}
-MIN_PIXELS = 50               # referable objects have at least this many visible pixels
+# Referents (and landmarks) show a tight visible box of at least 2x2 ViT patches (16 px) at the
+# evaluation's 224-px frame, which is the 640x480 image padded to 672 and shrunk by 3: 96 px here.
+MIN_BOX = 2 * 16 * 3
+MIN_PIXELS = 576              # a visible object this large (a quarter patch at 224 px) can be a distractor
 
 # A palette a person would name, with rendered colours that read as that name under the lighting below.
 COLOURS = {
@@ -44,16 +56,23 @@ SHAPES = ("box", "cylinder", "ball", "capsule")
 SIZES = ("small", "large")
 # (shape, size) -> MuJoCo geom type, geom size; capsules lie on their side, the rest stand upright.
 GEOMETRY = {
-    ("box", "small"): ("box", (0.025, 0.025, 0.025)), ("box", "large"): ("box", (0.042, 0.042, 0.042)),
-    ("cylinder", "small"): ("cylinder", (0.022, 0.03)), ("cylinder", "large"): ("cylinder", (0.036, 0.05)),
-    ("ball", "small"): ("sphere", (0.025,)), ("ball", "large"): ("sphere", (0.042,)),
-    ("capsule", "small"): ("capsule", (0.016, 0.03)), ("capsule", "large"): ("capsule", (0.025, 0.045)),
+    ("box", "small"): ("box", (0.03, 0.03, 0.03)), ("box", "large"): ("box", (0.041, 0.041, 0.041)),
+    ("cylinder", "small"): ("cylinder", (0.03, 0.03)), ("cylinder", "large"): ("cylinder", (0.041, 0.041)),
+    ("ball", "small"): ("sphere", (0.03,)), ("ball", "large"): ("sphere", (0.041,)),
+    ("capsule", "small"): ("capsule", (0.03, 0.015)), ("capsule", "large"): ("capsule", (0.041, 0.0205)),
 }
 
 CAMERA = "front"
-REGION = ((-0.28, -0.22), (0.28, 0.25))  # placement area on the table (x, y), all in view
-POOL_SIZE = 28                # objects per sequence: TAKES on the table, the rest spares for stacking
-FREE_CLEARANCE = 0.02         # m between a free object and its neighbours
+CAMERA_FOVY = 12              # degrees: narrow, so objects at the back are nearly as large as at the front
+CAMERA_DISTANCE = 1.32        # m to the table centre: a small object at the back of the view still spans MIN_BOX
+FRAME_MARGIN = 2              # px kept between an object's projected bounding box and the image border
+REGION = ((-0.17, -0.17), (0.17, 0.13))  # where positions are drawn (x, y); `_in_view` decides
+SEQUENCE_ATTRIBUTES = 3, 3, 2  # colours, shapes, sizes of one sequence's objects: attributes are shared
+START_OBJECTS = 5             # on the table at take 0, so the first image already has enough to describe
+TAKE_TRIES = 20              # draws of a take until `accept` takes it
+MAX_OBJECTS = 8               # on the table at once: more cannot all be free and in view at MIN_BOX
+POOL_SIZE = START_OBJECTS + TAKES - 1 + 8  # objects per sequence: one new object per take, spares for stacking
+FREE_CLEARANCE = 0.008        # m between a free object and its neighbours
 TOUCH_GAP = 0.0005            # m left between surfaces when sliding an object against another
 TOUCH_STRICT = 0.003          # m: surface distance that is clearly touching (also for `expressions`)
 LIFTED = 0.005                # m above the table for an object to count as resting on another
@@ -94,6 +113,12 @@ class SeenObject:
 
     @property
     def referable(self) -> bool:
+        """Large enough, as seen, for a referent or a landmark."""
+        return self.bbox is not None and min(self.bbox[2] - self.bbox[0], self.bbox[3] - self.bbox[1]) >= MIN_BOX
+
+    @property
+    def noticeable(self) -> bool:
+        """Large enough, as seen, to count as a distractor that shares an attribute."""
         return self.pixels >= MIN_PIXELS
 
 
@@ -104,10 +129,13 @@ class Take:
     rgb: np.ndarray          # [H, W, 3] uint8
     label: np.ndarray        # [H, W] uint16 instance id, 0 = table
     objects: list[SeenObject]
-    gaps: np.ndarray         # [n, n] surface distances between objects (m, capped at 5 cm)
+    gaps: np.ndarray         # [n, n] surface distances between `objects` (m, capped at 5 cm)
+
+    def __post_init__(self) -> None:
+        self._row = {o.instance_id: i for i, o in enumerate(self.objects)}
 
     def gap(self, a: SeenObject, b: SeenObject) -> float:
-        return float(self.gaps[a.instance_id - 1, b.instance_id - 1])
+        return float(self.gaps[self._row[a.instance_id], self._row[b.instance_id]])
 
     @property
     def visible(self) -> list[SeenObject]:
@@ -119,16 +147,32 @@ def clutter_level(take_id: int) -> str:
     return next(level for level, takes in CLUTTER_LEVELS.items() if take_id in takes)
 
 
-def simulate_sequence(seq: int, *, seed: int = 0, width: int = 640, height: int = 480) -> Iterator[Take]:
-    """The 21 takes of one sequence, clutter growing by one object per take."""
+def simulate_sequence(seq: int, *, seed: int = 0, width: int = 640, height: int = 480,
+                      accept: Callable[[Take], bool] = lambda take: True) -> Iterator[Take]:
+    """The 21 takes of one sequence: START_OBJECTS free at take 0, then one new object per take, the
+    oldest one that carries nothing taken away first once MAX_OBJECTS are on the table. A take that
+    `accept` rejects is undone and drawn again, up to TAKE_TRIES times (the last one is kept)."""
     rng = np.random.default_rng([seed, seq, 0])
-    pool = [Item(str(rng.choice(list(COLOURS))), str(rng.choice(SHAPES)), str(rng.choice(SIZES)))
-            for _ in range(POOL_SIZE)]
+    n_colours, n_shapes, n_sizes = SEQUENCE_ATTRIBUTES
+    colours = rng.choice(list(COLOURS), n_colours, replace=False)
+    shapes, sizes = rng.choice(SHAPES, n_shapes, replace=False), rng.choice(SIZES, n_sizes, replace=False)
+    kinds = [Item(str(c), str(s), str(z)) for c in colours for s in shapes for z in sizes]
+    pool = [kinds[i] for _ in range(-(-POOL_SIZE // len(kinds))) for i in rng.permutation(len(kinds))][:POOL_SIZE]
     table = Tabletop(pool, width, height)
     try:
         for take_id in range(TAKES):
-            table.add(clutter_level(take_id), rng)
-            yield table.observe(take_id)
+            before = table.state()
+            for attempt in range(TAKE_TRIES):
+                table.restore(before)
+                for _ in range(START_OBJECTS if take_id == 0 else 1):
+                    if len(table.placed) >= MAX_OBJECTS:
+                        table.remove_oldest()
+                    while not table.add(clutter_level(take_id), rng):   # no room: make some
+                        table.remove_oldest()
+                take = table.observe(take_id)
+                if accept(take):
+                    break
+            yield take
     finally:
         table.close()
 
@@ -145,26 +189,52 @@ class Tabletop:
         self.table = self.model.geom("table").id
         self.geoms = [self.model.geom(f"object{k}").id for k in range(len(pool))]
         self.bodies = [self.model.body(f"object{k}").id for k in range(len(pool))]
-        self.placed: list[int] = []   # pool indices in order of addition
+        self.placed: list[int] = []   # pool indices on the table, in order of addition
+        self.instance: dict[int, int] = {}   # pool index -> instance id (1-based order of addition)
+        self.width, self.height = width, height
+        self.pose, self.intrinsics = self.camera.pose(self.data, CAMERA), self.camera.intrinsics(CAMERA)
 
-    def add(self, level: str, rng: np.random.Generator) -> None:
-        """Adds one object as the clutter level asks, falling back to less clutter when it can't."""
+    def add(self, level: str, rng: np.random.Generator) -> bool:
+        """Adds one object as the clutter level asks, falling back to less clutter when it can't;
+        False if there is no room for it at all."""
         attempts = {"free": [self._add_free], "touching": [self._add_touching, self._add_free],
                     "stacked": [self._add_stacked, self._add_touching, self._add_free]}[level]
         for attempt in attempts:
             if attempt(rng):
-                return
+                self.instance[self.placed[-1]] = len(self.instance) + 1
+                return True
             for k in range(len(self.pool)):
                 if k not in self.placed:
                     self._park(k)
-        raise RuntimeError(f"could not place object {len(self.placed) + 1} ({level})")
+        return False
+
+    def state(self) -> tuple:
+        return (self.data.qpos.copy(), self.data.qvel.copy(), self.model.body_gravcomp.copy(), list(self.placed),
+                dict(self.instance))
+
+    def restore(self, state: tuple) -> None:
+        qpos, qvel, gravcomp, placed, instance = state
+        self.data.qpos[:], self.data.qvel[:], self.model.body_gravcomp[:] = qpos, qvel, gravcomp
+        self.placed, self.instance = list(placed), dict(instance)
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def remove_oldest(self) -> None:
+        """Takes away the earliest-placed object that carries nothing, and lets the rest settle."""
+        k = next((j for j in self.placed if not self._carries(j)), None)
+        if k is None:
+            raise RuntimeError("no room for an object on an empty table")
+        self.placed.remove(k)
+        self.model.body_gravcomp[self.bodies[k]] = 1
+        self._park(k)
+        self._settle()
 
     def _add_free(self, rng: np.random.Generator) -> bool:
         k = self._next_unused()
         for _ in range(PLACEMENT_TRIES):
             self._put(k, rng.uniform(*REGION), rng.uniform(0, 2 * math.pi))
-            if all(self._gap(k, j) >= FREE_CLEARANCE for j in self.placed):
-                return self._keep_if(k, lambda: self._in_region(k))
+            if (self._in_view(k) and all(self._gap(k, j) >= FREE_CLEARANCE for j in self.placed)
+                    and self._keep_if(k, lambda: self._in_view(k))):
+                return True
         return False
 
     def _add_touching(self, rng: np.random.Generator) -> bool:
@@ -180,15 +250,15 @@ class Tabletop:
                 self._put(k, xy, yaw)
                 xy = xy - (self._gap(k, base, distmax=0.5) - TOUCH_GAP) * direction
             self._put(k, xy, yaw)
-            if (abs(self._gap(k, base) - TOUCH_GAP) < TOUCH_GAP and self._in_region(k)
+            if (abs(self._gap(k, base) - TOUCH_GAP) < TOUCH_GAP and self._in_view(k)
                     and all(self._gap(k, j) > 0 for j in self.placed)):
-                if self._keep_if(k, lambda: self._in_region(k) and
+                if self._keep_if(k, lambda: self._in_view(k) and
                                  any(self._gap(k, j) < TOUCH_STRICT for j in self.placed)):
                     return True
         return False
 
     def _add_stacked(self, rng: np.random.Generator) -> bool:
-        spares = [k for k in range(len(self.pool)) if k not in self.placed]
+        spares = [k for k in range(len(self.pool)) if k not in self.instance and k not in self.placed]
         for attempt in range(STACK_TRIES):
             bases = self._stack_bases()
             if not bases:
@@ -197,7 +267,7 @@ class Tabletop:
             top = self._top(base)
             xy = self.data.xpos[self.bodies[base], :2] + rng.uniform(-0.005, 0.005, 2)
             self._put(k, xy, rng.uniform(0, 2 * math.pi), z=top + _rest_height(self.pool[k]) + 0.003)
-            if self._keep_if(k, lambda: self._gap(k, base) < TOUCH_STRICT and self._lifted(k)
+            if self._keep_if(k, lambda: self._gap(k, base) < TOUCH_STRICT and self._lifted(k) and self._in_view(k)
                              and self.data.xpos[self.bodies[k], 2] > self.data.xpos[self.bodies[base], 2]):
                 return True
         return False
@@ -219,20 +289,18 @@ class Tabletop:
     def observe(self, take_id: int) -> Take:
         frame = self.camera.frame(self.data, CAMERA, depth=False)
         instance_of_geom = np.zeros(self.model.ngeom + 1, dtype=np.uint16)  # index geom id + 1; -1 -> 0
-        for i, k in enumerate(self.placed):
-            instance_of_geom[self.geoms[k] + 1] = i + 1
+        for k in self.placed:
+            instance_of_geom[self.geoms[k] + 1] = self.instance[k]
         label = instance_of_geom[frame.geom + 1]
-        pixels = np.bincount(label.ravel(), minlength=len(self.placed) + 1)
-        pose = self.camera.pose(self.data, CAMERA)
-        intrinsics = self.camera.intrinsics(CAMERA)
+        pixels = np.bincount(label.ravel(), minlength=len(self.instance) + 1)
         objects = []
-        for i, k in enumerate(self.placed):
-            centre = self.data.xpos[self.bodies[k]]
-            in_camera = pose[:3, :3].T @ (centre - pose[:3, 3])
+        for k in self.placed:
+            i, centre = self.instance[k], self.data.xpos[self.bodies[k]]
+            in_camera = self.pose[:3, :3].T @ (centre - self.pose[:3, 3])
             objects.append(SeenObject(
-                instance_id=i + 1, item=self.pool[k], pixels=int(pixels[i + 1]),
-                bbox=_tight_box(label == i + 1) if pixels[i + 1] else None,
-                image_x=float(intrinsics[0, 0] * in_camera[0] / in_camera[2] + intrinsics[0, 2]),
+                instance_id=i, item=self.pool[k], pixels=int(pixels[i]),
+                bbox=_tight_box(label == i) if pixels[i] else None,
+                image_x=float(self.intrinsics[0, 0] * in_camera[0] / in_camera[2] + self.intrinsics[0, 2]),
                 camera_distance=float(np.linalg.norm(in_camera)), height=float(centre[2]), lifted=self._lifted(k)))
         gaps = np.array([[self._gap(k, j) if k != j else 0.0 for j in self.placed] for k in self.placed])
         return Take(take_id, frame.rgb, label, objects, gaps)
@@ -243,7 +311,7 @@ class Tabletop:
     # -- helpers --
 
     def _next_unused(self) -> int:
-        return next(k for k in range(len(self.pool)) if k not in self.placed)
+        return next(k for k in range(len(self.pool)) if k not in self.instance and k not in self.placed)
 
     def _put(self, k: int, xy, yaw: float, z: float | None = None) -> None:
         """Puts object `k`, still, in its rest pose on the table (or at height `z`)."""
@@ -276,9 +344,18 @@ class Tabletop:
     def _lifted(self, k: int) -> bool:
         return mujoco.mj_geomDistance(self.model, self.data, self.geoms[k], self.table, 0.05, None) > LIFTED
 
-    def _in_region(self, k: int) -> bool:
-        x, y = self.data.xpos[self.bodies[k], :2]
-        return REGION[0][0] <= x <= REGION[1][0] and REGION[0][1] <= y <= REGION[1][1]
+    def _in_view(self, k: int) -> bool:
+        """The corners of the object's bounding box all project inside the image (FRAME_MARGIN in); a
+        ball's box is aligned with the world, as it rolls."""
+        g = self.geoms[k]
+        centre, half = self.model.geom_aabb[g, :3], self.model.geom_aabb[g, 3:]
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        rotation = np.eye(3) if self.pool[k].shape == "ball" else self.data.geom_xmat[g].reshape(3, 3)
+        corners = self.data.geom_xpos[g] + (centre + signs * half) @ rotation.T
+        in_camera = (corners - self.pose[:3, 3]) @ self.pose[:3, :3]
+        uv = in_camera[:, :2] / in_camera[:, 2:] * np.diag(self.intrinsics)[:2] + self.intrinsics[:2, 2]
+        return bool((uv >= FRAME_MARGIN).all() and (uv[:, 0] <= self.width - FRAME_MARGIN).all()
+                    and (uv[:, 1] <= self.height - FRAME_MARGIN).all())
 
     def _flat_top_up(self, k: int) -> bool:
         """A box with a face up or an upright cylinder."""
@@ -287,11 +364,13 @@ class Tabletop:
 
     def _stack_bases(self) -> list[int]:
         """Objects on the table (no towers) with a flat top facing up and nothing resting on them."""
-        def carries(j: int) -> bool:
-            return any(self._gap(i, j) < TOUCH_STRICT and self._lifted(i) and
-                       self.data.xpos[self.bodies[i], 2] > self.data.xpos[self.bodies[j], 2]
-                       for i in self.placed if i != j)
-        return [j for j in self.placed if not self._lifted(j) and self._flat_top_up(j) and not carries(j)]
+        return [j for j in self.placed if not self._lifted(j) and self._flat_top_up(j) and not self._carries(j)]
+
+    def _carries(self, j: int) -> bool:
+        """Some placed object rests on `j`."""
+        return any(self._gap(i, j) < TOUCH_STRICT and self._lifted(i) and
+                   self.data.xpos[self.bodies[i], 2] > self.data.xpos[self.bodies[j], 2]
+                   for i in self.placed if i != j)
 
     def _top(self, k: int) -> float:
         """Height of the top face of an upright object."""
@@ -328,10 +407,16 @@ def _scene_xml(pool: list[Item]) -> str:
   <worldbody>
     <light directional="true" dir="0.3 0.6 -1" diffuse="0.45 0.45 0.45" specular="0.05 0.05 0.05" castshadow="false"/>
     <geom name="table" type="plane" size="1.6 1.6 0.1" pos="0 0.6 0" rgba="{table} 1"/>
-    <camera name="{CAMERA}" pos="0 -0.55 0.55" xyaxes="1 0 0 0 0.7071 0.7071" fovy="45"/>
+    <camera name="{CAMERA}" pos="{_camera_position()}" xyaxes="1 0 0 0 0.7071 0.7071" fovy="{CAMERA_FOVY}"/>
     {chr(10).join(bodies)}
   </worldbody>
 </mujoco>"""
+
+
+def _camera_position() -> str:
+    """45 degrees above the table centre, from the front (-y)."""
+    offset = CAMERA_DISTANCE * math.sqrt(0.5)
+    return f"0 {-offset:.4f} {offset:.4f}"
 
 
 def _tight_box(mask: np.ndarray) -> tuple[int, int, int, int]:
