@@ -33,13 +33,13 @@ def test_print_config_fed_back_is_the_same_run(task, tmp_path):
 def test_profile_sets_defaults_config_and_command_line_override_it(tmp_path):
     sample = yaml.safe_load((PROFILES / "sample.yaml").read_text())["grasp"]
     opts, cfg = build("grasp", [*NEEDS["grasp"], "--profile", "sample"])[1]
-    assert (cfg.epochs, cfg.folds, cfg.route, opts.resolution) == (sample["epochs"], 1, True, 224)
+    assert (cfg.epochs, cfg.folds, cfg.extractor, opts.resolution) == (sample["epochs"], 1, "grid", 224)
     paper = build("grasp", NEEDS["grasp"])[1][1]
-    assert (paper.epochs, paper.folds, paper.route) == (50, 5, False)     # the task's own defaults
+    assert (paper.epochs, paper.folds, paper.extractor, paper.route) == (50, 5, "map", False)   # the task's own defaults
     (tmp_path / "c.yaml").write_text("epochs: 3\nfolds: 2\n")
     cfg = build("grasp", [*NEEDS["grasp"], "--profile", "sample", "--config", str(tmp_path / "c.yaml"),
-                          "--folds", "4", "--no-route"])[1][1]
-    assert (cfg.epochs, cfg.folds, cfg.route, cfg.batch_size) == (3, 4, False, sample["batch_size"])
+                          "--folds", "4", "--route", "--extractor", "map"])[1][1]
+    assert (cfg.epochs, cfg.folds, cfg.route, cfg.extractor, cfg.batch_size) == (3, 4, True, "map", sample["batch_size"])
 
 
 def test_bad_profiles_and_options_are_usage_errors(tmp_path):

@@ -97,14 +97,15 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, n_s
     n_val = fold_size(n_train, cfg)
     test_ids = torch.arange(n_train, n_train + n_test)
     shift_ids = torch.arange(n_train + n_test, n_train + n_test + n_shift)
-    route = table.grid if cfg.route and cfg.extractor == "map" and table.grid is not None else None
+    kind = cfg.extractor if cfg.extractor != "grid" or table.grid is not None else "map"   # no patch grid: the MAP
+    route = table.grid if cfg.route and kind == "map" and table.grid is not None else None
     folds, chosen = [], None
     for k in range(cfg.folds):
         val_ids = torch.arange(k * n_val, (k + 1) * n_val)
         train_ids = torch.cat([torch.arange(0, k * n_val), torch.arange((k + 1) * n_val, n_train)])
         t = standardized(table, train_ids) if cfg.standardize else table
         torch.manual_seed(seed + k)
-        pooler = Pooler(cfg.extractor, t.dim, cfg.n_latents, heads, width=cfg.width, route_grid=route)
+        pooler = Pooler(kind, t.dim, cfg.n_latents, heads, width=cfg.width, route_grid=route)
         adapter = Adapter(pooler, SegmentationHead(pooler.out_dim, cfg.n_latents), cfg.precision)
         result = fit(adapter, t, train_ids, labels, segmentation_loss,
                      lambda a: evaluate(a, t, val_ids, labels, inside, cfg), cfg.select_epoch,
@@ -132,7 +133,7 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, n_s
         counts.update({name: shifted.counts()[level] for name, level in SHIFTED.items()})
     return {"seed": seed, "selected_fold": fold["fold"], "test": {k: fold["test"][k] for k in LEVELS},
             **({"shift": fold["shift"]} if shifted is not None else {}),
-            "spread": fold["spread"], "collapsed": fold["spread"] < COLLAPSED, "routed": route is not None,
+            "spread": fold["spread"], "collapsed": fold["spread"] < COLLAPSED, "routed": route is not None, "extractor": kind,
             "folds": folds, "counts": counts, "n_val": n_val}
 
 

@@ -4,8 +4,11 @@
 #   training statistics and projected to one width (64) with 4 MAP heads, so heads have one capacity
 #   whatever the backbone; bf16 autocast where the CPU does bf16 in hardware, fp32 elsewhere.
 grasp:                    # one validation fold (the reference: five); more epochs of smaller batches and a
-  resolution: 224         # higher learning rate (the proxy is ~100x smaller than ARC); the 25-latent MAP
-  width: 64               # started routed to its grid cells (eval/routing.py)
+  resolution: 224         # higher learning rate (the proxy is ~100x smaller than ARC); the patch tokens
+  width: 64               # average-pooled to the 5 x 5 grid SETR-PUP decodes (`grid`) rather than a 25-latent
+  extractor: grid         # MAP: measured at 2 seeds, raw pixels vs constant tokens 0.203 [0.170, 0.240] vs
+                          # 0.139 [0.113, 0.167] Top-1 % with grid, 0.125 vs 0.134 with the routed MAP, which
+                          # must learn where each latent looks from 600 images (no patch grid: the MAP)
   map_heads: 4
   standardize: true
   precision: auto
@@ -13,7 +16,6 @@ grasp:                    # one validation fold (the reference: five); more epoc
   batch_size: 16
   lr: 0.003
   folds: 1
-  route: true
 refer:                    # refer by selection (eval/refer/select.py): the proxy's objects are the candidates
   protocol: select        # (box regression, the paper's protocol, stays the default of real OCID-Ref: --protocol paper)
   resolution: 224
