@@ -132,8 +132,9 @@ def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
     assert set(report["imitate"]) == {"v-gen", "oracle", "random", "language-blind"}
     assert set(report["intent"]) == {"v-gen", "oracle", "random", "time"}
     seeds = {"grasp": 2, "refer": 2, "control": 2, "imitate": 2}
-    assert all(m["n"] == seeds[t] for t, rows in report.items() if t in seeds for row in rows.values()
-               for m in row.values())
+    one_fit = lambda t, r, m: t == "grasp" and m.startswith("probe") and r not in ("prior", "chance")  # noqa: E731
+    assert all(v["n"] == (1 if one_fit(t, r, m) else seeds[t]) for t, rows in report.items() if t in seeds
+               for r, row in rows.items() for m, v in row.items())     # the probe is one fit; baselines have seeds
     assert "results/eval/control/v-gen/metrics.json" in shown and "success.mean" in shown
     assert "results/eval/imitate/oracle/metrics.json" in shown and "distractor_credit" in shown
     assert json.loads((work / "results" / "eval" / "control" / "v-gen" / "details.json").read_text())["language"] is None
