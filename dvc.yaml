@@ -94,7 +94,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
       --workers ${workers} --cache ${evaluate.cache}
     deps: ["runs/${item.model}/export", "data/eval/${item.task}", "eval/${item.task}", eval/features.py, eval/featurizer.py,
       eval/fit.py, eval/heads.py, eval/routing.py, eval/images.py, eval/stats.py, eval/seeds.py, eval/plugins.py,
-      eval/results.py, eval/precision.py, eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models,
+      eval/results.py, eval/precision.py, eval/baselines.py, eval/oracle.py, eval/ladder.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models,
       pipeline/language.py, pipeline/language_files.py, pipeline/progress.py, pipeline/__init__.py, pipeline/io.py]
     params: [evaluate.profile, evaluate.seeds]
     outs: ["results/eval/${item.task}/${item.model}${suffix}/details.json": {cache: false},
@@ -116,7 +116,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
         --profile ${evaluate.profile} --seeds ${evaluate.seeds} --workers ${workers} --cache ${evaluate.cache}
       deps: ["data/eval/${task}", "eval/${task}", eval/features.py, eval/featurizer.py, eval/fit.py, eval/heads.py,
         eval/routing.py, eval/images.py, eval/stats.py, eval/seeds.py, eval/plugins.py, eval/results.py, eval/precision.py,
-        eval/baselines.py, eval/oracle.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models, pipeline/language.py,
+        eval/baselines.py, eval/oracle.py, eval/ladder.py, eval/__init__.py, eval/__main__.py, eval/cli.py, eval/command.py, eval/driver.py, eval/protocol.py, eval/profiles, models, pipeline/language.py,
         pipeline/language_files.py, pipeline/progress.py, pipeline/__init__.py, pipeline/io.py]
       params: [evaluate.profile, evaluate.seeds]
       outs: ["results/eval/${task}/${item}/details.json": {cache: false},

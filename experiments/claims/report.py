@@ -19,8 +19,11 @@ PAIR = ("v-cond", "r-mvp")              # the paper's core comparison (paper l.3
 SAME_INIT = {"probe-short": "v-cond"}   # same seed and shape: one initialisation, evaluated once
 CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r-mvp-cls")
 IMITATE = ("v-cond", "v-dual", "v-gen")
-BASELINES = eval_report.BASELINES
-HEADLINE = {task: eval_report.TASKS[task][0] for task in eval_report.TASKS}
+BASELINES = {**eval_report.BASELINES,   # the root rows this experiment depends on (its dvc.yaml), not the root's newer ones
+             "grasp": ["oracle", "random", "prior", "chance"],
+             "refer": ["oracle", "random", "mean-box", "random-object", "newest-object"]}
+HEADLINE = {**{task: eval_report.TASKS[task][0] for task in eval_report.TASKS},
+            "refer": eval_report.PAPER_PROTOCOL["refer"][0]}   # the claims run regresses boxes (it predates refer by selection)
 TASKS = ("grasp", "refer", "control", "imitate", "intent")
 
 
@@ -95,7 +98,8 @@ def _transfer_table(task: str, rows: dict) -> list[str]:
 
 
 def _metric_table(task: str, rows: dict) -> list[str]:
-    metrics = [m for m in eval_report.TASKS[task][1] if any(m in r["metrics"] for r in rows.values())]
+    columns = eval_report.columns(task, {n: r["metrics"] for n, r in rows.items()})[1]
+    metrics = [m for m in columns if any(m in r["metrics"] for r in rows.values())]
     lines = ["| row | " + " | ".join(eval_report.LABELS[m] for m in metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
     for name, r in rows.items():
         lines.append(f"| {name} | " + " | ".join(_cell(r["metrics"].get(m)) for m in metrics) + " |")
