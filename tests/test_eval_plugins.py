@@ -114,8 +114,13 @@ def test_bad_specs_are_one_line_errors(spec, message, data, on_path, tmp_path, c
     assert err.startswith("error: ") and len(err.splitlines()) == 1
 
 
-@pytest.mark.parametrize("extra, message", [(["--extractor", "grid"], "no patch grid"),
-                                            (["--extractor", "mean"], "needs 25 latents")])
+def test_the_grid_extractor_falls_back_to_the_map_without_a_patch_grid(data, on_path, tmp_path):
+    code, out = cli("grasp", "plugmod:five_tokens", data[1], tmp_path, "--extractor", "grid")
+    assert code == 0
+    assert {s["extractor"] for s in json.loads((out / "details.json").read_text())["seeds"]} == {"map"}
+
+
+@pytest.mark.parametrize("extra, message", [(["--extractor", "mean"], "needs 25 latents")])
 def test_extractors_the_tokens_or_head_cannot_take_are_clear_errors(extra, message, data, on_path, tmp_path, capsys):
     code, _ = cli("grasp", "plugmod:five_tokens", data[1], tmp_path, *extra)
     err = capsys.readouterr().err

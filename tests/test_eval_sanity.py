@@ -36,6 +36,8 @@ def test_grasp_oracle_high_random_near_the_prior(proxies, tmp_path):
 
 
 def test_refer_oracle_high_random_near_chance(proxies, tmp_path):
-    oracle, rnd = run("refer", "oracle", proxies, tmp_path)["acc25"], run("refer", "random", proxies, tmp_path)["acc25"]
+    paper = ("--protocol", "paper")          # box regression (the sample profile selects: tests/test_eval_refer_select.py)
+    oracle = run("refer", "oracle", proxies, tmp_path, *paper)["acc25"]
+    rnd = run("refer", "random", proxies, tmp_path, *paper)["acc25"]
     assert oracle["mean"] > max(0.3, 3 * rnd["mean"]) and oracle["ci95"][0] > rnd["ci95"][1]   # 24 steps
     assert rnd["mean"] < 0.2
