@@ -44,24 +44,6 @@ INFORMATIVE = ("oracle", "pixel-stats")
 UNINFORMATIVE = ("constant", "position", "noise")
 
 
-def selecting(task: str, cfg) -> bool:
-    return task == "refer" and getattr(cfg, "protocol", "paper") == "select"
-
-
-def headline(task: str, cfg) -> str:
-    return "top1_pct" if task == "grasp" else "acc" if selecting(task, cfg) else "acc25"
-
-
-def gated(task: str, cfg) -> tuple[str, ...]:
-    """The metrics the sensitivity gate checks: each head of the task."""
-    return ("top1_pct", "probe_top1_pct") if task == "grasp" else (headline(task, cfg),)
-
-
-def blind(task: str, cfg) -> str:
-    """The image-blind baseline constant features must match."""
-    return "prior" if task == "grasp" else "random-object" if selecting(task, cfg) else "mean-box"
-
-
 def head_task(name: str, cfg=None):
     """The calibrated task's protocol parts (eval/protocol.py), for refer those of `cfg.protocol`."""
     from importlib import import_module
@@ -75,13 +57,14 @@ def ladder(task: str, data: Path, noise: list[float], seed: int, cfg=None):
     from .featurizer import random_featurizer
     from .ladder import NoiseTokens, NoisyFeaturizer, PositionOnly, constant
     from .plugins import load_plugin
-    oracle = head_task(task, cfg).oracle(data)
+    parts = head_task(task, cfg)
+    oracle = parts.oracle(data)
     scale = torch.stack(list(oracle.lookup.values())).flatten(0, -2).std(0)
     rungs = [("oracle", 0.0, oracle)]
     rungs += [(f"oracle+noise{s:g}", s, NoisyFeaturizer(oracle, s, scale)) for s in noise]
     rungs += [("constant", None, constant()), ("position", None, PositionOnly()), ("noise", None, NoiseTokens()),
               ("pixel-stats", None, load_plugin("eval.ladder:pixel_stats")),
-              ("random", None, random_featurizer(seed)), (blind(task, cfg), None, Baseline(blind(task, cfg)))]
+              ("random", None, random_featurizer(seed)), (parts.blind, None, Baseline(parts.blind))]
     return rungs
 
 
@@ -116,18 +99,19 @@ def gate(results: dict[str, dict], metric: str) -> dict:
 
 
 def checks(task: str, results: dict[str, dict], noise: list[float], cfg=None) -> dict:
-    metric = headline(task, cfg)
+    parts = head_task(task, cfg)
+    metric = parts.gated[0]
     m = {name: r[metric] for name, r in results.items()}
     order = ["oracle"] + [f"oracle+noise{s:g}" for s in sorted(noise)] + ["constant"]
     violations = []
     for hi, lo in zip(order, order[1:]):
         if m[lo]["mean"] > m[hi]["ci95"][1] or m[hi]["mean"] < m[lo]["ci95"][0]:
             violations.append(f"{lo} ({m[lo]['mean']}) above {hi} ({m[hi]['mean']}) beyond their intervals")
-    gates = {g: gate(results, g) for g in gated(task, cfg)}
+    gates = {g: gate(results, g) for g in parts.gated}
     return {
         "metric": metric, "order": order, "monotone": not violations, "violations": violations,
         "sensitive": all(g["sensitive"] for g in gates.values()), "gate": gates,
-        "constant_at_blind_level": stats.overlaps(m["constant"], m[blind(task, cfg)]),
+        "constant_at_blind_level": stats.overlaps(m["constant"], m[parts.blind]),
         "pixel_stats_not_below_constant": m["pixel-stats"]["ci95"][1] >= m["constant"]["ci95"][0],
         "pixel_stats_above_constant": m["pixel-stats"]["ci95"][0] > m["constant"]["ci95"][1],
         "oracle_above_random": m["oracle"]["ci95"][0] > m["random"]["ci95"][1],
@@ -156,7 +140,8 @@ def main(opts: CalibrateOptions, cfg) -> int:
     begin(opts)
     out = opts.out or Path("results/calibration") / opts.task
     cfg = head_config(opts.task, cfg, opts.workers)
-    task_run = functools.partial(run, head_task(opts.task, cfg))
+    parts = head_task(opts.task, cfg)
+    task_run = functools.partial(run, parts)
     results, rungs, items = {}, [], {}
     for name, level, featurizer in ladder(opts.task, opts.data, list(opts.noise), cfg.seed, cfg):
         r = reused(opts.reuse, name, cfg) if name in ("oracle", "random") else None
@@ -169,10 +154,10 @@ def main(opts: CalibrateOptions, cfg) -> int:
         rungs.append({"name": name, "noise": level, "featurizer": featurizer.identity, "metrics": r["metrics"],
                       "standard_error": se, "collapsed": r.get("collapsed", False),
                       "reused": r.get("reused") is not None, "seconds": r["seconds"]["total"]})
-    metric = headline(opts.task, cfg)
-    trained = [r for r in rungs if r["name"] != blind(opts.task, cfg)]
+    metric = parts.gated[0]
+    trained = [r for r in rungs if r["name"] != parts.blind]
     detectable = {}
-    for g in gated(opts.task, cfg):
+    for g in parts.gated:
         se = statistics.median(r["standard_error"][g] for r in trained if g in r["standard_error"])
         detectable[g] = {"metric": g, "median_standard_error": round(se, 4),
                          "difference": round(stats.detectable_difference(se), 4), "alpha": 0.05, "power": 0.8,

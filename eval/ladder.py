@@ -97,9 +97,12 @@ class PositionOnly(_Fixed):
 
     name, identity = "position", "position:v1"
 
-    def tokens(self, img: torch.Tensor) -> torch.Tensor:
+    def __init__(self):
         from models.patches import sincos_2d
-        return sincos_2d(self.embed_dim, 14)
+        self.codes = sincos_2d(self.embed_dim, 14)
+
+    def tokens(self, img: torch.Tensor) -> torch.Tensor:
+        return self.codes
 
 
 class NoiseTokens(_Fixed):
@@ -109,8 +112,7 @@ class NoiseTokens(_Fixed):
     name, identity = "noise", "noise:v1"
 
     def tokens(self, img: torch.Tensor) -> torch.Tensor:
-        key = hashlib.sha256(img.contiguous().numpy().tobytes()).digest()
-        return torch.randn(196, self.embed_dim, generator=torch.Generator().manual_seed(int.from_bytes(key[:8], "little")))
+        return seeded_normal(img, (196, self.embed_dim))
 
 
 class NoisyFeaturizer:
@@ -134,6 +136,11 @@ class NoisyFeaturizer:
         return Encoded(enc.tokens + noise, enc.mask, enc.n_cls, enc.grid)
 
     def _noise(self, tokens: torch.Tensor) -> torch.Tensor:
-        key = hashlib.sha256(tokens.float().contiguous().numpy().tobytes()).digest()
-        g = torch.Generator().manual_seed(int.from_bytes(key[:8], "little") ^ self.seed)
-        return torch.randn(tokens.shape, generator=g) * self.scale * self.sigma
+        return seeded_normal(tokens.float(), tokens.shape, self.seed) * self.scale * self.sigma
+
+
+def seeded_normal(content: torch.Tensor, shape, seed: int = 0) -> torch.Tensor:
+    """Standard normal draws from a generator seeded by `content`'s bytes (xor `seed`): the same
+    draws for the same content, whatever the batching."""
+    key = hashlib.sha256(content.contiguous().numpy().tobytes()).digest()
+    return torch.randn(shape, generator=torch.Generator().manual_seed(int.from_bytes(key[:8], "little") ^ seed))

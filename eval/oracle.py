@@ -75,22 +75,18 @@ def refer_oracle(ds, load_image, box_to_224) -> OracleFeaturizer:
     return OracleFeaturizer("oracle", lookup, ds.digest)
 
 
-def refer_select_oracle(data, load_image, label_path, pad=(16, 96), patch=48) -> OracleFeaturizer:
+def refer_select_oracle(data, load_image, padded_label, grid: int = 14) -> OracleFeaturizer:
     """Refer by selection's ceiling at token resolution (eval/refer/select.py): per (image, sentence),
     each of the 14 x 14 patch tokens holds the fraction of the patch covered by the named object's
     segmentation and by any object (x 4, width 8). Nothing names the box: the head must read the
     token map through the region pooling to choose."""
-    import numpy as np
-    from PIL import Image
     lookup, images, labels = {}, {}, {}
     for e, r, k in zip(data.exprs, data.scene_of.tolist(), data.target.tolist()):
         if e.scene_path not in images:
             images[e.scene_path] = load_image(data.ds.image_path(e.scene_path))
-            with Image.open(label_path(data.ds.image_path(e.scene_path))) as im:
-                label = torch.from_numpy(np.array(im).astype(np.int64))
-            labels[e.scene_path] = F.pad(label, (pad[0], pad[0], pad[1], pad[1]))
+            labels[e.scene_path] = padded_label(data.ds.image_path(e.scene_path))
         label = labels[e.scene_path]
         masks = torch.stack([label == int(data.instance[r, k]), label > 0]).float()[:, None]
-        cells = F.avg_pool2d(masks, patch).flatten(1).T                           # [196, 2]
+        cells = F.avg_pool2d(masks, label.shape[-1] // grid).flatten(1).T                   # [grid^2, 2]
         lookup[_key(images[e.scene_path], e.sentence)] = cells.repeat(1, 4)
-    return OracleFeaturizer("oracle", lookup, data.digest, grid=(14, 14))
+    return OracleFeaturizer("oracle", lookup, data.digest, grid=(grid, grid))

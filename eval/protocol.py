@@ -40,6 +40,8 @@ class HeadTask:
     baselines: Sequence[str]        # the trivial baselines' names (eval/baselines.py)
     language: bool = False          # the task has text: vision-only backbones get it through the pathway
     closed_form: Callable | None = None   # (table, data, cfg) -> {"counts", "details"}: a seedless probe, fitted once
+    gated: tuple[str, ...] = ()     # the metrics calibrate's sensitivity gate checks, one per head (the first: the ladder's)
+    blind: str = ""                 # the image-blind baseline constant features must match (eval/calibrate.py)
 
 
 def seeds_of(cfg) -> list[int]:

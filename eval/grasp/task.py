@@ -69,6 +69,11 @@ def fold_size(n_train: int, cfg: GraspConfig) -> int:
     return n_val
 
 
+def split_ids(n_train: int, n_test: int, n_shift: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The test and shift images' ids in the one index space (train, test, shift)."""
+    return torch.arange(n_train, n_train + n_test), torch.arange(n_train + n_test, n_train + n_test + n_shift)
+
+
 def segmentation_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Cross-entropy over labelled pixels (class weights 1, 1, 0 = ignoring class 2)."""
     return F.cross_entropy(logits, labels.long(), ignore_index=IGNORE)
@@ -95,8 +100,7 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, n_s
                seed: int) -> dict:
     """One head seed over every fold: the selected fold's test (and shift) scores and per-image counts."""
     n_val = fold_size(n_train, cfg)
-    test_ids = torch.arange(n_train, n_train + n_test)
-    shift_ids = torch.arange(n_train + n_test, n_train + n_test + n_shift)
+    test_ids, shift_ids = split_ids(n_train, n_test, n_shift)
     kind = cfg.extractor if cfg.extractor != "grid" or table.grid is not None else "map"   # no patch grid: the MAP
     route = table.grid if cfg.route and kind == "map" and table.grid is not None else None
     folds, chosen = [], None
@@ -140,9 +144,8 @@ def train_seed(heads: int, table, labels, inside, n_train: int, n_test: int, n_s
 def probe(table, data: "GraspData", cfg: GraspConfig) -> dict:
     """The closed-form probe's counts (one fit) and its choices: validation on the first fold's images."""
     n_val = fold_size(data.n_train, cfg)
-    tests = {"test": torch.arange(data.n_train, data.n_train + data.n_test)}
-    if data.n_shift:
-        tests["shift"] = torch.arange(data.n_train + data.n_test, data.n_train + data.n_test + data.n_shift)
+    test_ids, shift_ids = split_ids(data.n_train, data.n_test, data.n_shift)
+    tests = {"test": test_ids, **({"shift": shift_ids} if data.n_shift else {})}
     out = probe_runs(table, data.labels, data.inside, torch.arange(n_val, data.n_train), torch.arange(n_val), tests)
     scored = out.pop("scored")
     counts = {name: scored[run].counts()[level] for name, (run, level) in PROBE.items() if run in scored}
@@ -176,8 +179,7 @@ def grasp_features(model, data: GraspData, cfg: GraspConfig, cache, pathway):
 def baseline_runs(name: str, data: GraspData, cfg: GraspConfig, seeds: list[int]) -> list[dict]:
     """A baseline's one map per image stands for both heads (and every few-label point: prior is
     image-blind, and fitting it to fewer labels can only lose)."""
-    test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
-    shift_ids = torch.arange(data.n_train + data.n_test, data.n_train + data.n_test + data.n_shift)
+    test_ids, shift_ids = split_ids(data.n_train, data.n_test, data.n_shift)
     runs = []
     for seed in seeds:
         scored = score(grasp_logits(name, data.ds.train.labels, data.n_test, seed), data.labels[test_ids],
@@ -194,7 +196,7 @@ def baseline_runs(name: str, data: GraspData, cfg: GraspConfig, seeds: list[int]
 
 def details(data: GraspData, cfg: GraspConfig, pathway) -> dict:
     chance = PooledPrecision()
-    test_ids = torch.arange(data.n_train, data.n_train + data.n_test)
+    test_ids = split_ids(data.n_train, data.n_test, 0)[0]
     chance.update(torch.zeros(data.n_test, 80, 80), data.labels[test_ids], data.inside[test_ids])
     return {"chance_precision": chance.chance(), "n_train": data.n_train, "n_test": data.n_test, "n_shift": data.n_shift,
             "skipped_unlabelled": {"train": data.ds.train.skipped, "test": data.ds.test.skipped,
@@ -207,8 +209,8 @@ def describe(r: dict) -> str:
                      f"test p99 {f['test']['p99']:.3f}" for f in r["folds"])
 
 
-TASK = HeadTask("grasp", GraspConfig, HEADLINE, GraspData, grasp_features, lambda d: (d.labels, d.inside, d.n_train, d.n_test, d.n_shift), train_seed,
-                baseline_runs, details, describe, oracle=lambda root: grasp_oracle(arc.load(root)), baselines=GRASP,
-                closed_form=probe)
+TASK = HeadTask("grasp", GraspConfig, HEADLINE, GraspData, grasp_features,
+                lambda d: (d.labels, d.inside, d.n_train, d.n_test, d.n_shift), train_seed, baseline_runs, details, describe, oracle=lambda root: grasp_oracle(arc.load(root)), baselines=GRASP,
+                closed_form=probe, gated=("top1_pct", "probe_top1_pct"), blind="prior")
 run = functools.partial(protocol.run, TASK)
 COMMAND = Command(__doc__, (HeadOptions, GraspConfig), functools.partial(run_heads, TASK))

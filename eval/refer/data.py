@@ -100,18 +100,20 @@ def read_split(root: Path, split: str) -> list[Expression]:
 def box_to_224(box: tuple[int, int, int, int], size=IMAGE_SIZE) -> tuple[int, int, int, int]:
     """Image-pixel corners -> (x, y, w, h) in the padded, resized 224-px frame (floored)."""
     W, H = size
-    side = max(W, H) + 32
+    side = max(W, H) + 32                   # PADDED for OCID's size
     dx, dy, scale = (side - W) // 2, (side - H) // 2, side // IMAGE_RES
     x1, y1, x2, y2 = ((v + d) // scale for v, d in zip(box, (dx, dy, dx, dy)))
     return x1, y1, x2 - x1, y2 - y1
+
+
+PADDED = max(IMAGE_SIZE) + 32          # the square images are padded to before resizing (672)
 
 
 def load_image(path: Path) -> torch.Tensor:
     rgb = read_rgb(path)
     if (rgb.shape[1], rgb.shape[0]) != IMAGE_SIZE:
         raise DataError(f"{path}: expected {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}, got {rgb.shape[1]}x{rgb.shape[0]}")
-    side = max(IMAGE_SIZE) + 32
-    return resize_uint8(pad_square(torch.from_numpy(rgb).permute(2, 0, 1), side, 0), IMAGE_RES)
+    return resize_uint8(pad_square(torch.from_numpy(rgb).permute(2, 0, 1), PADDED, 0), IMAGE_RES)
 
 
 def label_path(image: Path) -> Path:
@@ -119,9 +121,9 @@ def label_path(image: Path) -> Path:
     return image.parent.parent / "label" / image.name
 
 
-def object_boxes(image: Path) -> list[tuple[int, tuple[int, int, int, int]]]:
-    """(instance id, tight (x, y, w, h) box in the 224-px frame) of every object of `image`'s label
-    image (16-bit, 0 = table / background, ids in the order the objects were placed), by id."""
+def read_label(image: Path) -> np.ndarray:
+    """`image`'s instance label image (16-bit, 0 = table / background, ids in the order the objects
+    were placed), checked."""
     path = label_path(image)
     if not path.is_file():
         raise DataError(f"missing label image {path} (the object set of {image.name})")
@@ -130,6 +132,19 @@ def object_boxes(image: Path) -> list[tuple[int, tuple[int, int, int, int]]]:
     if label.ndim != 2 or (label.shape[1], label.shape[0]) != IMAGE_SIZE:
         raise DataError(f"{path}: expected a single-channel {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} label image, "
                         f"got shape {label.shape}")
+    return label
+
+
+def padded_label(image: Path) -> torch.Tensor:
+    """The label image padded as `load_image` pads the image (PADDED x PADDED, 0 outside), int64."""
+    label = torch.from_numpy(read_label(image).astype(np.int64))[None]
+    return pad_square(label, PADDED, 0)[0]
+
+
+def object_boxes(image: Path) -> list[tuple[int, tuple[int, int, int, int]]]:
+    """(instance id, tight (x, y, w, h) box in the 224-px frame) of every object of `image`'s label
+    image, by id."""
+    label = read_label(image)
     from scipy import ndimage     # here: scipy costs ~0.5 s to import, and only selection reads labels
     return [(i, box_to_224((sx.start, sy.start, sx.stop, sy.stop)))
             for i, found in enumerate(ndimage.find_objects(label.astype(np.int64)), 1) if found is not None

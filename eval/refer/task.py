@@ -165,13 +165,13 @@ def describe(r: dict) -> str:
 TASK = HeadTask("refer", ReferConfig, {name: key for name, (key, _) in HEADLINE.items()},
                 lambda root, cache: Split(ocid.load(root)), refer_features, lambda sp: (sp,), train_seed, baseline_runs, details, describe,
                 oracle=lambda root: refer_oracle(ocid.load(root), ocid.load_image, ocid.box_to_224),
-                baselines=REFER, language=True)
+                baselines=REFER, language=True, gated=("acc25",), blind="mean-box")
 SELECT = HeadTask("refer", ReferConfig, {name: key for name, (key, _) in select.HEADLINE.items()},
                   lambda root, cache: select.SelectData(Split(ocid.load(root))), select.select_features,
                   lambda d: (d.inputs(),), select.train_seed, select.baseline_runs, select.details, select.describe,
                   oracle=lambda root: refer_select_oracle(select.SelectData(Split(ocid.load(root))), ocid.load_image,
-                                                          ocid.label_path),
-                  baselines=("random-object", "newest-object"), language=True)
+                                                          ocid.padded_label),
+                  baselines=("random-object", "newest-object"), language=True, gated=("acc",), blind="random-object")
 
 
 def task_of(cfg: ReferConfig | None) -> HeadTask:
