@@ -33,6 +33,7 @@ BASELINES = {"grasp": ["oracle", "random", "pixels", "prior", "chance"],
              "control": ["oracle", "random"],
              "imitate": ["oracle", "random", "language-blind"],
              "intent": ["oracle", "random", "time"]}
+EPISODIC = ("control", "imitate")    # per-episode values: each row's MDD is printed beside its headline
 SAMPLES = {"grasp": "head seeds", "refer": "head seeds", "control": "policy seeds", "imitate": "policy seeds",
            "intent": "episodes"}
 LABELS = {"top1_pct": "Top-1 %", "top5_pct": "Top-5 %", "top10_pct": "Top-10 %", "top1": "Top-1",
@@ -85,13 +86,40 @@ def versus_random(rows: dict, metric: str) -> dict[str, dict]:
     return {name: d for name, d in diffs.items() if d is not None}
 
 
+def power(rows: dict, metric: str) -> dict:
+    """The minimum detectable difference (5 %, power 0.8; eval/stats.py) of `metric` per row, from the
+    row's own bootstrap standard error over seeds and episodes, and the design's: a metric in [0, 1]
+    has at most 1/4 variance an episode (a rate of 0.5), so without seed variation its SE is
+    0.5 / sqrt(seeds x episodes). A row whose episodes all agree has SE 0 and an MDD of 0 that a
+    second model would not keep; the design's MDD is the one to plan with."""
+    per_row, sizes = {}, set()
+    for name, row in rows.items():
+        values = row["items"]["metrics"].get(metric, {}).get("values")
+        if values is not None:
+            v = np.asarray(values, dtype=np.float64)
+            per_row[name] = round(stats.detectable_difference(stats.standard_error_values(v)), 3)
+            sizes.add(int(np.isfinite(v).sum()))
+    if not per_row:
+        return {}
+    n = min(sizes)
+    return {"metric": metric, "rows": per_row, "episodes": n,
+            "at_half": round(stats.detectable_difference(0.5 / np.sqrt(n)), 3)}
+
+
+def power_heading(p: dict) -> str:
+    if not p:
+        return ""
+    return (f" — MDD in {LABELS[p['metric']]}: {p['at_half']:.3f} at a rate of 0.5 over {p['episodes']} episodes "
+            f"(seeds x episodes, no seed variation); each row's own beside it")
+
+
 def _cell(m: dict) -> str:
     if m["mean"] is None or None in m["ci95"]:
         return "–" if m["mean"] is None else f"{m['mean']:.3f}"
     return f"{m['mean']:.3f} [{m['ci95'][0]:.3f}, {m['ci95'][1]:.3f}]"
 
 
-def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: dict) -> str:
+def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: dict, powers: dict | None = None) -> str:
     lines = ["# Evaluation report", "",
              "Every number is a mean with a 95 % interval (" + stats.METHOD + "; episodic tasks resample seeds "
              "and episodes the same way); n = head seeds (grasp, refer), policy seeds (control, imitate) or "
@@ -101,16 +129,19 @@ def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: 
     for task, rows in report.items():
         headline, metrics = columns(task, rows)
         metrics = [m for m in metrics if any(m in row for row in rows.values())]
-        lines += [f"## {task}{gate_heading(calibrations.get(task))}", "", notes[task], ""]
-        lines.append("| row | " + " | ".join(LABELS[m] for m in metrics) + " | n | vs random | note |")
-        lines.append("|---|" + "---|" * (len(metrics) + 3))
+        pw = (powers or {}).get(task, {})
+        lines += [f"## {task}{gate_heading(calibrations.get(task))}{power_heading(pw)}", "", notes[task], ""]
+        lines.append("| row | " + " | ".join(LABELS[m] for m in metrics) + (" | MDD" if pw else "")
+                     + " | n | vs random | note |")
+        lines.append("|---|" + "---|" * (len(metrics) + 3 + bool(pw)))
         for name, row in rows.items():
             d = sig[task].get(name)
             mark = "" if name == "random" else "–" if d is None else ("▲" if d["significant"] and d["mean"] > 0
                                                                         else "▼" if d["significant"] else "=")
             note = notes.get((task, name), "")
+            mdd = (f" | {pw['rows'][name]:.3f}" if name in pw["rows"] else " | –") if pw else ""
             lines.append(f"| {name} | " + " | ".join(_cell(row[m]) if m in row else "–" for m in metrics)
-                         + f" | {row[headline]['n']} | {mark} | {note} |")
+                         + f"{mdd} | {row[headline]['n']} | {mark} | {note} |")
         lines.append("")
         if task in figures:
             lines += [f"![{task}]({figures[task]})", ""]
@@ -238,7 +269,7 @@ def _row_note(task: str, d: dict) -> str:
 
 
 def build(results: Path, calibration: Path, out: Path) -> dict:
-    report, sig, notes, cals, figures = {}, {}, {}, {}, {}
+    report, sig, notes, cals, figures, powers = {}, {}, {}, {}, {}, {}
     for task in TASKS:
         rows = load_rows(results / task)
         if not rows:
@@ -247,6 +278,8 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
         report[task] = {name: {m: row["metrics"][m] for m in metrics if m in row["metrics"]}
                         for name, row in rows.items()}
         sig[task] = versus_random(rows, headline)
+        if task in EPISODIC:
+            powers[task] = power(rows, headline)
         notes[task] = _task_note(task, rows)
         for name, row in rows.items():
             notes[(task, name)] = _row_note(task, row["details"])
@@ -260,7 +293,7 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
     if not report:
         raise FileNotFoundError(f"no results under {results} for any of {', '.join(TASKS)}")
     write_json(out / "report.json", report)
-    text = markdown(report, sig, notes, cals, figures)
+    text = markdown(report, sig, notes, cals, figures, powers)
     write_bytes(out / "report.md", text.encode())
     return report
 

@@ -106,7 +106,15 @@ def _summary(num: np.ndarray, den: np.ndarray, replicates: int, seed: int) -> di
 
 def standard_error(num, den, replicates: int = REPLICATES, seed: int = SEED) -> float:
     """The bootstrap standard deviation of the mean (same resampling as `summarize`)."""
-    num, den = _as_counts(num, den)
+    return _standard_error(*_as_counts(num, den), replicates, seed)
+
+
+def standard_error_values(values, replicates: int = REPLICATES, seed: int = SEED) -> float:
+    """`standard_error` for plain per-item values [seeds, items] (episodes' success or credit)."""
+    return _standard_error(*_as_values(values), replicates, seed)
+
+
+def _standard_error(num: np.ndarray, den: np.ndarray, replicates: int, seed: int) -> float:
     rng = np.random.default_rng(seed)
     return float(np.nanstd(_replicates(num, den, _group_weights(num.shape[1], rng, replicates), rng), ddof=1))
 

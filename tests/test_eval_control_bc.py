@@ -85,7 +85,7 @@ def test_features_are_cached_and_training_reduces_loss(setup):
     live = frames.encode(paths[0]["images"][7], paths[0]["observations"][7])   # the rollout path
     assert torch.allclose(live.tokens[0], table.tokens[7].float(), atol=1e-2, rtol=1e-2)
     cfg = ControlConfig(steps=200, eval_every=100, episodes=1, horizon=3)
-    result = train_run(frames, env, table, proprio, actions, len(actions), 0, cfg, seeds, log=lambda m: None)
+    result = train_run(frames, [env], table, proprio, actions, len(actions), 0, cfg, seeds, log=lambda m: None)
     losses = [e["train_loss"] for e in result["curve"]]
     assert [e["step"] for e in result["curve"]] == [100, 200]
     assert losses[-1] < 0.5 * losses[0]
@@ -94,7 +94,7 @@ def test_features_are_cached_and_training_reduces_loss(setup):
 def test_random_features_stay_low(setup):
     paths, env, frames, table, proprio, actions, seeds, _ = setup
     cfg = ControlConfig(steps=1000, eval_every=1000, episodes=4, horizon=HORIZON)
-    result = train_run(frames, env, table, proprio, actions, len(actions), 0, cfg, seeds, log=lambda m: None)
+    result = train_run(frames, [env], table, proprio, actions, len(actions), 0, cfg, seeds, log=lambda m: None)
     assert result["max_success"] <= 0.3
 
 
@@ -107,6 +107,17 @@ def test_oracle_reaches_high_success(demos):
     demo_seeds = {p["init_state"]["seed"] for p in load_demos(demos / CAMERA / f"{TASK}.pickle")}
     assert len(set(r["evaluation_seeds"])) == 5 and not demo_seeds & set(r["evaluation_seeds"])
     assert result["summary"]["all"]["max_success"] == r["max_success"]
+
+
+def test_lockstep_waves_give_each_episode_what_it_gets_alone(demos):
+    """Held-out episodes stepped in lockstep waves (uneven: 5 episodes on 2 envs, most ending early at
+    success) are the episodes run one at a time: the oracle's policy is batch-independent, so every
+    outcome and length must be equal."""
+    from dataclasses import replace
+    alone, = run(ORACLE, replace(CFG, envs=1), demos=demos, log=lambda m: None)["runs"]
+    waves, = run(ORACLE, replace(CFG, envs=2), demos=demos, log=lambda m: None)["runs"]
+    assert waves["curve"][-1]["episodes"] == alone["curve"][-1]["episodes"]
+    assert 0 < waves["max_success"] and len({e["steps"] for e in alone["curve"][-1]["episodes"]}) > 1
 
 
 def test_oracle_ignores_images_and_reads_the_state(setup):

@@ -95,3 +95,23 @@ def test_the_sensitivity_gate_needs_every_informative_rung_above_every_uninforma
     assert c["sensitive"] and c["gate"]["top1_pct"]["margin"] == 0.01
     c = checks("grasp", dict(rows, position=m(0.25, 0.2, 0.27) | {"probe_top1_pct": rows["position"]["top1_pct"]}), [])
     assert not c["sensitive"] and not c["gate"]["top1_pct"]["sensitive"] and c["gate"]["probe_top1_pct"]["sensitive"]
+
+
+def test_episodic_power_is_each_rows_mdd_and_the_designs_at_a_rate_of_one_half():
+    """The MDD printed beside an episodic metric: from each row's own episodes, and the design's
+    (variance 1/4, no seed variation) that shrinks as 1 / sqrt(seeds x episodes)."""
+    from eval import stats
+    from eval.report import power, power_heading
+    import numpy as np
+    rng = np.random.default_rng(0)
+
+    def row(p, seeds, episodes):
+        return {"items": {"metrics": {"success": {"values": (rng.random((seeds, episodes)) < p).astype(float).tolist()}}}}
+
+    small = power({"a": row(0.5, 3, 5), "b": row(1.0, 3, 5)}, "success")
+    large = power({"a": row(0.5, 3, 60), "b": row(1.0, 3, 60)}, "success")
+    assert small["episodes"] == 15 and large["episodes"] == 180
+    assert small["at_half"] == round(stats.detectable_difference(0.5 / 15 ** 0.5), 3) > 0.5
+    assert large["at_half"] <= 0.15 < small["at_half"]               # the claims target needs ~60 a seed
+    assert small["rows"]["b"] == 0.0 and small["rows"]["a"] > large["rows"]["a"] > 0
+    assert "MDD in success: " in power_heading(large) and power({"a": {"items": {"metrics": {}}}}, "success") == {}

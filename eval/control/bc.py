@@ -6,7 +6,8 @@ the frozen backbone (`inputs`), then per (n demos, seed) a fresh `BCPolicy` trai
 demos' cached features: MSE to the expert action, Adam, minibatches drawn with replacement (R3M's
 ``np.random.choice``), evaluated every `eval_every` steps and at the last on held-out episodes
 (`rollout`). The paper's protocol (paper l.976): 20k steps of batch 32, evaluated every 5,000 steps
-on 50 held-out episodes, reporting the best evaluation; `eval_every=1000` is R3M's code. The run's
+on 50 held-out episodes, reporting the best evaluation; `eval_every=1000` is R3M's code. Held-out
+episodes run `envs` at a time in lockstep, one batched encode a step (`rollout`; benchmarks/control_rollouts.py). The run's
 seed seeds the policy's initialisation, its minibatches and its held-out episodes. No backbone gets
 language unless `language` is set (paper l.389; see `inputs`).
 
@@ -70,6 +71,7 @@ class ControlConfig:
     extractor: Literal["map", "mean", "cls"] = "map"   # how the frozen tokens are pooled (paper l.916)
     demo_seed: int = 0                # seeds the demos' resets (made once, shared by every run)
     language: bool = False            # the task's instruction to backbones that take language (an ablation)
+    envs: int = 8                     # environments stepped in lockstep, their frames encoded as one batch (eval/control/rollout.py)
 
 
 @dataclass(kw_only=True)
@@ -102,11 +104,11 @@ def prepare_demos(cfg: ControlConfig, root: Path, task: str, camera: str, log=pr
     return paths
 
 
-def train_run(frames, env, table, proprio: torch.Tensor, actions: torch.Tensor, n_frames: int,
+def train_run(frames, envs: list, table, proprio: torch.Tensor, actions: torch.Tensor, n_frames: int,
               seed: int, cfg: ControlConfig, exclude: set[int], log=print) -> dict:
     """One policy trained on table rows [0, n_frames) and evaluated along the way."""
     torch.manual_seed(seed)
-    policy = BCPolicy(frames.embed_dim, frames.n_heads, env.proprio_dim, actions.shape[1], cfg.hidden,
+    policy = BCPolicy(frames.embed_dim, frames.n_heads, envs[0].proprio_dim, actions.shape[1], cfg.hidden,
                       cfg.max_width, cfg.extractor)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     batches = random_batches(n_frames, cfg.batch_size, cfg.steps, torch.Generator().manual_seed(seed))
@@ -117,7 +119,7 @@ def train_run(frames, env, table, proprio: torch.Tensor, actions: torch.Tensor, 
         losses.append(loss)
         if step % cfg.eval_every == 0 or step == cfg.steps:
             t_train += time.perf_counter() - t0
-            result = evaluate(env, frames, policy, seeds, cfg.horizon)
+            result = evaluate(envs, frames, policy, seeds, cfg.horizon)
             curve.append({"step": step, "train_loss": statistics.fmean(losses), **result})
             log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, success {result['success']:.2f}, "
                 f"{result['seconds']:.1f} s")
@@ -132,14 +134,16 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
         log: Callable[[str], None] = print) -> dict:
     """`model`: a featurizer (`eval.featurizer`) or "oracle". Every (task, camera, n, seed) run."""
     cfg = cfg or ControlConfig()
-    if not cfg.eval_every >= 1 or not cfg.steps >= 1 or not all(n >= 1 for n in cfg.demos_per_task):
-        raise ValueError("steps, eval_every and every demo count must be >= 1")
+    if not cfg.eval_every >= 1 or not cfg.steps >= 1 or not cfg.envs >= 1 or not all(n >= 1 for n in cfg.demos_per_task):
+        raise ValueError("steps, eval_every, envs and every demo count must be >= 1")
     start, root, runs, tables = time.perf_counter(), demo_root(cfg, demos, cache), [], []
     for task in cfg.tasks:
         for camera in cfg.cameras:
             t0 = time.perf_counter()
-            env = make_env(cfg.env, task, camera, cfg.resolution)   # first: is the simulator installed?
+            envs = [make_env(cfg.env, task, camera, cfg.resolution)]   # first: is the simulator installed?
+            env = envs[0]
             try:
+                envs += [make_env(cfg.env, task, camera, cfg.resolution) for _ in range(min(cfg.envs, cfg.episodes) - 1)]
                 if cfg.horizon > env.max_horizon:
                     raise ValueError(f"horizon {cfg.horizon} exceeds {task}'s {env.max_horizon} steps")
                 paths = prepare_demos(cfg, root, task, camera, log)
@@ -161,12 +165,13 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                 for n in cfg.demos_per_task:
                     for seed in cfg.seeds:
                         log(f"  {task} / {camera}, {n} demos, seed {seed}")
-                        result = train_run(frames, env, table, proprio, actions, int(ends[n - 1]), seed, cfg,
+                        result = train_run(frames, envs, table, proprio, actions, int(ends[n - 1]), seed, cfg,
                                            exclude, log)
                         runs.append({"task": task, "camera": camera, "n_demos": n, "seed": seed,
                                      "demo_frames": int(ends[n - 1]), **result})
             finally:
-                env.close()
+                for e in envs:
+                    e.close()
     languages = {t["language"] for t in tables}
     return {"task": "control", "env": cfg.env, "model": getattr(model, "name", model),
             "featurizer": getattr(model, "identity", model), "config": asdict(cfg), "demos": str(root),

@@ -87,11 +87,15 @@ class ImageInput:
             preprocessing=f"center-crop-{CROP}|language={self.language}{context}", cache=cache)
         return table, str(path), hit
 
-    @torch.no_grad()
     def encode(self, image: np.ndarray, obs: np.ndarray, first: np.ndarray | None = None) -> Encoded:
         """Features of the live frame; `first`: the episode's first frame (two-frame backbones)."""
-        x = self.featurizer.preprocess(self._input(image, first if first is not None else image)[None])
-        enc = self.featurizer(x, [self.language] if self.language is not None else None)
+        return self.encode_batch([image], obs[None], [first])
+
+    @torch.no_grad()
+    def encode_batch(self, images: list[np.ndarray], obs: np.ndarray, firsts: list) -> Encoded:
+        """`encode` of several live frames (one per lockstep episode) in one forward pass."""
+        x = torch.stack([self._input(img, first if first is not None else img) for img, first in zip(images, firsts)])
+        enc = self.featurizer(self.featurizer.preprocess(x), [self.language] * len(images) if self.language is not None else None)
         return Encoded(enc.tokens.to(torch.float16).float(), enc.mask.bool(), enc.n_cls, enc.grid)
 
 
@@ -110,7 +114,10 @@ class StateInput:
         return FeatureTable(tokens, _ones(tokens), torch.arange(len(tokens))), None, False
 
     def encode(self, image: np.ndarray | None, obs: np.ndarray, first=None) -> Encoded:
-        tokens = torch.as_tensor(self.state_fn(obs[None]), dtype=torch.float32)[:, None]
+        return self.encode_batch([image], obs[None], [first])
+
+    def encode_batch(self, images: list, obs: np.ndarray, firsts: list) -> Encoded:
+        tokens = torch.as_tensor(self.state_fn(obs), dtype=torch.float32)[:, None]
         return Encoded(tokens, _ones(tokens))
 
 

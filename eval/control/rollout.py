@@ -1,4 +1,5 @@
-"""Evaluating a BC policy: held-out seeded episodes, frames encoded on the fly, R3M's success.
+"""Evaluating a BC policy: held-out seeded episodes in lockstep waves, frames encoded on the fly in
+one batch a step, R3M's success.
 
 Episode i of a run with seed s starts from the reset seeded by ``episode_seed(HELD_OUT + s, i)``, a
 stream apart from the demos' ``episode_seed(demo_seed, k)``; any seed a demo was recorded from is
@@ -34,29 +35,49 @@ def held_out_seeds(n: int, seed: int, exclude: Collection[int] = ()) -> list[int
 
 
 @torch.no_grad()
-def rollout(env, frames, policy, env_seed: int, horizon: int) -> dict:
-    """One episode; `policy` must be in eval mode."""
-    obs = env.reset(env_seed)
-    first = start_frame = None
-    t = 0
-    while t < (horizon if first is None else min(horizon, first + TAIL_STEPS)):
-        frame = env.render() if frames.uses_images else None
-        start_frame = frame if t == 0 else start_frame
-        vis = frames.encode(frame, obs, start_frame)
-        proprio = torch.as_tensor(obs[:env.proprio_dim], dtype=torch.float32)[None]
-        action = policy(vis, proprio)[0].numpy().astype(np.float32)
-        obs, success = env.step(np.clip(action, -1.0, 1.0))
-        t += 1
-        if success and first is None:
-            first = t
-    return {"seed": env_seed, "success": first is not None, "first_success_step": first, "steps": t}
+def rollouts(envs: list, frames, policy, env_seeds: list[int], horizon: int) -> list[dict]:
+    """Episodes in waves of len(envs) run in lockstep: each step renders every running episode's
+    frame, encodes them in one batch and runs the policy once (the batch is what makes many held-out
+    episodes affordable: a tiny ViT encodes 16 frames at ~8 ms each, one at ~21 ms). `policy` must
+    be in eval mode; the results depend on len(envs) only through the batched encoder's rounding."""
+    out = []
+    for w in range(0, len(env_seeds), len(envs)):
+        wave = env_seeds[w:w + len(envs)]
+        out += _wave(envs[:len(wave)], frames, policy, wave, horizon)
+    return out
 
 
-def evaluate(env, frames, policy, seeds: list[int], horizon: int) -> dict:
+def _wave(envs: list, frames, policy, env_seeds: list[int], horizon: int) -> list[dict]:
+    obs = [env.reset(s) for env, s in zip(envs, env_seeds)]
+    n = len(envs)
+    first, t, start = [None] * n, [0] * n, [None] * n
+
+    def running(i: int) -> bool:
+        return t[i] < (horizon if first[i] is None else min(horizon, first[i] + TAIL_STEPS))
+
+    live = [i for i in range(n) if running(i)]
+    while live:
+        images = [envs[i].render() if frames.uses_images else None for i in live]
+        for i, image in zip(live, images):
+            start[i] = image if t[i] == 0 else start[i]
+        vis = frames.encode_batch(images, np.stack([obs[i] for i in live]), [start[i] for i in live])
+        proprio = torch.as_tensor(np.stack([obs[i][:envs[i].proprio_dim] for i in live]), dtype=torch.float32)
+        actions = policy(vis, proprio).numpy().astype(np.float32)
+        for i, action in zip(live, actions):
+            obs[i], success = envs[i].step(np.clip(action, -1.0, 1.0))
+            t[i] += 1
+            if success and first[i] is None:
+                first[i] = t[i]
+        live = [i for i in live if running(i)]
+    return [{"seed": s, "success": first[i] is not None, "first_success_step": first[i], "steps": t[i]}
+            for i, s in enumerate(env_seeds)]
+
+
+def evaluate(envs: list, frames, policy, seeds: list[int], horizon: int) -> dict:
     """Success rates over `seeds` (policy left in eval mode; the caller switches it back)."""
     policy.eval()
     start = time.perf_counter()
-    episodes = [rollout(env, frames, policy, s, horizon) for s in seeds]
+    episodes = rollouts(envs, frames, policy, seeds, horizon)
     seconds = time.perf_counter() - start
     return {"success": float(np.mean([e["success"] for e in episodes])),
             "seconds": round(seconds, 2), "ms_per_step": round(1000 * seconds / sum(e["steps"] for e in episodes), 2),

@@ -23,8 +23,9 @@ refer:                    # refer by selection (eval/refer/select.py): the proxy
   map_heads: 4
   standardize: true
   precision: auto
-  epochs: 4
-  batch_size: 64
+  epochs: 12              # at 4 epochs of lr 1e-3 the select head underfit (best epoch the last, training loss
+  lr: 0.003               # falling): raw pixels 0.299 below position-only tokens 0.407; at 12 of 3e-3, 0.536 vs 0.450
+  batch_size: 64          # (2 seeds, with the box projected apart: eval/refer/select.py SelectHead)
   box_norm: true          # paper protocol only: boxes predicted as offsets from the training mean box
 control:                  # one task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds,
   tasks: [button-press-topdown]   # 800 steps evaluated at 400 and 800 on 3 episodes of at most 100 steps

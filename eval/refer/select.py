@@ -40,6 +40,7 @@ from .data import CLUTTER
 from .metrics import pairwise_iou
 
 MATCH_IOU = 0.5
+BOX = 4                 # a region's last dimensions: its box (x, y, w, h) / 224
 HEADLINE = {"acc": ("acc", None), "acc_free": ("free_acc", 0), "acc_touching": ("touching_acc", 1),
             "acc_stacked": ("stacked_acc", 2)}     # name -> (test key, clutter split)
 SIDE = ocid.IMAGE_RES
@@ -163,10 +164,13 @@ class Context(nn.Module):
 
 
 class SelectHead(nn.Module):
-    """Candidate regions [B, K, D] (and the sentence's frozen text tokens) -> a score per candidate [B, K]:
-    each region is projected and, given a sentence, multiplied with and added to its projection (the
-    sentence meets every region before the choice), then one self-attention layer lets candidates be
-    compared (relations, superlatives) before a linear score; absent candidates score -inf.
+    """Candidate regions [B, K, D + 4] (and the sentence's frozen text tokens) -> a score per candidate [B, K]:
+    each region's pooled tokens and its box are projected apart and summed (so the 4 box numbers keep
+    their say beside hundreds of token dimensions: measured on the proxy at 2 seeds, position-only
+    tokens 0.432 -> 0.450 acc, raw pixels 0.525 -> 0.536, noise 0.393 -> 0.421); given a sentence,
+    it is multiplied with and added to that (the sentence meets every region before the choice),
+    then one self-attention layer lets candidates be compared (relations, superlatives) before a
+    linear score; absent candidates score -inf.
     `sentence_row`: row 0 of the regions is the backbone's own sentence vector (a language-taking
     backbone's language tokens, pooled), which then plays the pathway's part."""
 
@@ -176,7 +180,7 @@ class SelectHead(nn.Module):
             raise ValueError("the sentence comes either from the backbone (sentence_row) or from the pathway, not both")
         self.sentence_row = sentence_row
         text_dim = dim if sentence_row else text_dim
-        self.region = nn.Sequential(nn.Linear(dim, width), nn.LayerNorm(width))
+        self.region, self.box, self.region_norm = nn.Linear(dim - BOX, width), nn.Linear(BOX, width), nn.LayerNorm(width)
         self.sentence = nn.Linear(text_dim, width) if text_dim else None
         self.meet = nn.Sequential(nn.Linear(2 * width if text_dim else width, width), nn.GELU())
         self.context = Context(width, map_heads(width, heads))
@@ -186,7 +190,8 @@ class SelectHead(nn.Module):
         if self.sentence_row:
             text = Encoded(vis.tokens[:, :1], vis.mask[:, :1])
             vis = Encoded(vis.tokens[:, 1:], vis.mask[:, 1:])
-        h = self.region(vis.tokens)
+        t = vis.tokens
+        h = self.region_norm(self.region(t[..., :-BOX]) + self.box(t[..., -BOX:]))
         if self.sentence is not None:
             if text is None:
                 raise ValueError("this head was built to read the sentence but got no text tokens")
@@ -220,7 +225,7 @@ def regions(enc: Encoded, rows: torch.Tensor, data: SelectData, weights: dict, s
         after = enc.n_cls + (grid[0] * grid[1] if gridded else enc.tokens.shape[1])
         m = enc.mask[:, after:].float()[..., None]
         vec = (enc.tokens[:, after:].float() * m).sum(1) / m.sum(1).clamp(min=1)
-        tokens = torch.cat([F.pad(vec, (0, 4))[:, None], tokens], 1)
+        tokens = torch.cat([F.pad(vec, (0, BOX))[:, None], tokens], 1)
         mask = torch.cat([torch.ones(len(mask), 1, dtype=torch.bool), mask], 1)
     return Encoded(tokens, mask, n_cls=int(sentence))
 
