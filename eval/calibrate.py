@@ -9,7 +9,10 @@ profile, seeds, heads, intervals) and says what the task can detect at this size
   random            a frozen random tiny network
   constant          the same tokens for every image, no language: must score at the image-blind
                     level (grasp: the `prior` baseline, refer: `mean-box`, or `random-object` when
-                    selecting), which runs alongside
+                    selecting), which runs alongside. Selecting, every head gets the candidates'
+                    boxes, so constant features can learn a box prior: on the proxy 0.152 [0.147,
+                    0.157] against a uniform pick's 0.135 [0.126, 0.145] (2 seeds), and the check
+                    reads false, as it should (a blind-level check, not the sensitivity gate)
   position, noise   tokens without image content (one grid of position codes; a random code per
                     image), the sentence still reaching the head on refer
 
