@@ -109,8 +109,9 @@ def power(rows: dict, metric: str) -> dict:
 def power_heading(p: dict) -> str:
     if not p:
         return ""
-    return (f" — MDD in {LABELS[p['metric']]}: {p['at_half']:.3f} at a rate of 0.5 over {p['episodes']} episodes "
-            f"(seeds x episodes, no seed variation); each row's own beside it")
+    median = float(np.median(list(p["rows"].values())))
+    return (f" — MDD in {LABELS[p['metric']]}: {median:.3f} (median of the rows' own, beside each); no fewer than "
+            f"{p['at_half']:.3f} at a rate of 0.5 over {p['episodes']} episodes (seeds x episodes) even if seeds agreed")
 
 
 def _cell(m: dict) -> str:

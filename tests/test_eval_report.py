@@ -112,6 +112,6 @@ def test_episodic_power_is_each_rows_mdd_and_the_designs_at_a_rate_of_one_half()
     large = power({"a": row(0.5, 3, 60), "b": row(1.0, 3, 60)}, "success")
     assert small["episodes"] == 15 and large["episodes"] == 180
     assert small["at_half"] == round(stats.detectable_difference(0.5 / 15 ** 0.5), 3) > 0.5
-    assert large["at_half"] <= 0.15 < small["at_half"]               # the claims target needs ~60 a seed
+    assert large["at_half"] <= 0.15 < small["at_half"]               # 180 episodes: 0.148 if seeds agreed
     assert small["rows"]["b"] == 0.0 and small["rows"]["a"] > large["rows"]["a"] > 0
     assert "MDD in success: " in power_heading(large) and power({"a": {"items": {"metrics": {}}}}, "success") == {}

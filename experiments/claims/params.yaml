@@ -29,8 +29,9 @@ claims_eval:
   seeds: 2                  # grasp / refer head seeds: one round on 2 workers (4 were two rounds, ~7 min more; the root's baselines run 5)
   init: [v-cond, r-mvp]     # models whose own random initialisation is evaluated beside them (the acceptance pair;
                             # all seven took 14 more evaluations, ~15 min: README "Claims")
-  control_args: --seeds 0 1 2 --episodes 60   # over the sample profile: 180 held-out episodes a model, so that the MDD
-                            # at a 0.5 success rate is 0.148 (5 a seed: 0.66; eval/report.py `power`)
+  control_args: --seeds 0 1 2 --episodes 5    # over the sample profile: 15 held-out episodes a run. More episodes do not
+                            # buy power here: at 3 seeds x 60 episodes the default run's V-Cond scored 0.40, 0.17, 0.00
+                            # by seed, MDD 0.40 (random network 0.36); policy seeds, not episodes, set it (~30 for 0.15)
   control:                  # model (a run under runs/claims) and the extractor pooling its tokens
     v-cond: {model: v-cond, extractor: map}
     v-cond-mean: {model: v-cond, extractor: mean}
