@@ -110,8 +110,8 @@ def power_heading(p: dict) -> str:
     if not p:
         return ""
     median = float(np.median(list(p["rows"].values())))
-    return (f" — MDD in {LABELS[p['metric']]}: {median:.3f} (median of the rows' own, beside each); no fewer than "
-            f"{p['at_half']:.3f} at a rate of 0.5 over {p['episodes']} episodes (seeds x episodes) even if seeds agreed")
+    return (f" — MDD in {LABELS[p['metric']]}: {median:.3f} (median of the rows' own, beside each); a row at a rate "
+            f"of 0.5 whose seeds agreed: {p['at_half']:.3f} over {p['episodes']} episodes (seeds x episodes)")
 
 
 def _cell(m: dict) -> str:
