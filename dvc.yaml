@@ -157,7 +157,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
   control: &control      # single-task visuomotor control: BC on frozen features (no language), Meta-World rollouts
     matrix: {model: "${episodic.models}"}
     cmd: python -m eval control --model runs/${item.model}/export --profile ${evaluate.profile}
-      ${episodic.control_args} --cache ${evaluate.cache} --out results/eval/control/${item.model}
+      ${episodic.control_args} --workers ${workers} --cache ${evaluate.cache} --out results/eval/control/${item.model}
     deps: ["runs/${item.model}/export", eval, models, pipeline]
     params: [evaluate.profile, episodic.control_args]
     outs: ["results/eval/control/${item.model}/details.json": {cache: false},
@@ -167,7 +167,7 @@ stages:                  # --- data: clips, manifests, shards, training examples
     <<: *control
     matrix: {model: "${episodic.baselines}"}
     cmd: python -m eval control --model ${item.model} --profile ${evaluate.profile}
-      ${episodic.control_args} --cache ${evaluate.cache} --out results/eval/control/${item.model}
+      ${episodic.control_args} --workers ${workers} --cache ${evaluate.cache} --out results/eval/control/${item.model}
     deps: [eval, models, pipeline]
   imitate: &imitate      # language-conditioned keyframe imitation on shared-scene task pairs, clean and distractor splits
     matrix: {model: "${episodic.models}"}

@@ -75,5 +75,5 @@ episodic:                   # control and imitate: live MuJoCo rollouts, minutes
   models: [v-cond]          # runs/<model>/export, any of pretrain.models
   baselines: [oracle, random]   # ground-truth object state (the upper bound) and a frozen random network
   blind: v-cond             # imitate's language-blind row: this model with every instruction removed
-  control_args: --seeds 0 1 2   # any `python -m eval control` option over the profile
+  control_args: --seeds 0 1 2 3 4   # any `python -m eval control` option over the profile (5 seeds on 2 workers: 3's time on one)
   imitate_args: --seeds 0 1 2   # any `python -m eval imitate` option over the profile

@@ -66,7 +66,8 @@ def run(task: HeadTask, model, data_root, cfg=None, cache=None, log=print, worke
         info = {"feature_cache": str(path), "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
                 "resolution": getattr(model, "resolution", None), **extra}
         heads = cfg.map_heads or model.n_heads
-        runs = map_seeds(task.train_seed, [(heads, table, *task.seed_inputs(data), cfg, s) for s in seeds], workers)
+        runs = map_seeds(task.train_seed, [(s,) for s in seeds], workers,
+                         shared=(heads, table, *task.seed_inputs(data), cfg))
         for r in runs:
             log(f"  seed {r['seed']}: {task.describe(r)}")
         if task.closed_form is not None:

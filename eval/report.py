@@ -64,13 +64,23 @@ def load_rows(folder: Path) -> dict[str, dict]:
     return {r: rows[r] for r in order}
 
 
+def nested(items: dict) -> bool:
+    """Whether a row's items differ per seed (control's held-out episodes): eval/stats.py's nested estimates."""
+    return items.get("design") == "nested"
+
+
 def paired_difference(a: dict, b: dict, metric: str) -> dict | None:
     """mean(a) - mean(b) of `metric` for two rows' `items` on the same test groups, by the paired
-    bootstrap of eval/stats.py ({"mean", "ci95", "significant"}); None when the groups differ or a
-    row lacks the metric. Counts (num, den) and plain per-item values are both handled."""
+    bootstrap of eval/stats.py ({"mean", "ci95", "significant"}), or paired by seed for nested items;
+    None when the groups or seeds differ or a row lacks the metric. Counts (num, den) and plain
+    per-item values are both handled."""
     if a["groups"] != b["groups"] or metric not in a["metrics"] or metric not in b["metrics"]:
         return None
     ma, mb = a["metrics"][metric], b["metrics"][metric]
+    if nested(a) or nested(b):
+        if a.get("seeds") != b.get("seeds"):
+            return None
+        return stats.difference_nested(ma["values"], mb["values"])
     if "values" in ma:
         return stats.difference_values(np.asarray(ma["values"], dtype=np.float64),
                                        np.asarray(mb["values"], dtype=np.float64))
@@ -88,7 +98,7 @@ def versus_random(rows: dict, metric: str) -> dict[str, dict]:
 
 def power(rows: dict, metric: str) -> dict:
     """The minimum detectable difference (5 %, power 0.8; eval/stats.py) of `metric` per row, from the
-    row's own bootstrap standard error over seeds and episodes, and the design's: a metric in [0, 1]
+    row's own standard error (bootstrap over seeds and episodes; over seeds for nested items), and the design's: a metric in [0, 1]
     has at most 1/4 variance an episode (a rate of 0.5), so without seed variation its SE is
     0.5 / sqrt(seeds x episodes). A row whose episodes all agree has SE 0 and an MDD of 0 that a
     second model would not keep; the design's MDD is the one to plan with."""
@@ -97,7 +107,8 @@ def power(rows: dict, metric: str) -> dict:
         values = row["items"]["metrics"].get(metric, {}).get("values")
         if values is not None:
             v = np.asarray(values, dtype=np.float64)
-            per_row[name] = round(stats.detectable_difference(stats.standard_error_values(v)), 3)
+            se = stats.standard_error_nested(v) if nested(row["items"]) else stats.standard_error_values(v)
+            per_row[name] = round(stats.detectable_difference(se), 3)
             sizes.add(int(np.isfinite(v).sum()))
     if not per_row:
         return {}

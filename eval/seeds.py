@@ -1,9 +1,10 @@
-"""Head seeds over worker processes.
+"""Seeds over worker processes: head seeds (eval/protocol.py) and control's policy seeds (eval/control/bc.py).
 
-Each seed's head trains on one thread, in a worker process when `workers` > 1 or in this process
+Each seed trains on one thread, in a worker process when `workers` > 1 or in this process
 otherwise, so the bytes of every result are the same for any worker count. On two cores two
-single-threaded seeds at once do ~1.3x the work of one seed on two threads (the heads' small
-convolutions and norms do not scale across threads).
+single-threaded seeds at once do ~1.3x the work of one seed on two threads for the heads (their
+small convolutions and norms do not scale across threads) and ~1.8x for control, whose MuJoCo
+frames render on one thread whatever torch does (benchmarks/control_workers.py).
 """
 from __future__ import annotations
 
@@ -13,9 +14,16 @@ from collections.abc import Callable, Sequence
 
 import torch
 
+PRELOAD = ["torch", "eval.grasp.task", "eval.refer.task", "eval.control.bc"]
+_shared: tuple = ()         # a worker's `shared`, received once when the pool starts it
 
-def _one_thread(job: tuple[Callable, tuple]):
-    fn, args = job
+
+def _receive(shared: tuple) -> None:
+    global _shared
+    _shared = shared
+
+
+def _one_thread(fn: Callable, args: tuple):
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -24,15 +32,31 @@ def _one_thread(job: tuple[Callable, tuple]):
         torch.set_num_threads(threads)
 
 
-def map_seeds(fn: Callable, jobs: Sequence[tuple], workers: int = 1) -> list:
-    """[fn(*job) for job in jobs], each on one thread, over `workers` processes (in order)."""
+def _in_worker(job: tuple[Callable, tuple]):
+    fn, args = job
+    return _one_thread(fn, (*_shared, *args))
+
+
+def map_seeds(fn: Callable, jobs: Sequence[tuple], workers: int = 1, shared: tuple = (),
+              each: Callable | None = None) -> list:
+    """[fn(*shared, *job) for job in jobs], each on one thread, over `workers` processes (in order).
+    `shared` (what every job reads: tables, settings) goes to each worker once, not with every job;
+    `each(result)` is called as each result arrives, in order (progress lines)."""
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    calls = [(fn, job) for job in jobs]
-    if workers == 1 or len(calls) == 1:
-        return [_one_thread(c) for c in calls]
+    out = []
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs:
+            out.append(_one_thread(fn, (*shared, *job)))
+            if each is not None:
+                each(out[-1])
+        return out
     ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
     if os.name == "posix":
-        ctx.set_forkserver_preload(["torch", "eval.grasp.task", "eval.refer.task"])
-    with ctx.Pool(min(workers, len(calls))) as pool:
-        return pool.map(_one_thread, calls, chunksize=1)
+        ctx.set_forkserver_preload(PRELOAD)
+    with ctx.Pool(min(workers, len(jobs)), initializer=_receive, initargs=(shared,)) as pool:
+        for result in pool.imap(_in_worker, [(fn, job) for job in jobs], chunksize=1):
+            out.append(result)
+            if each is not None:
+                each(result)
+    return out

@@ -13,7 +13,8 @@ share it and are resampled as a unit. `n` is the number of head seeds.
 Comparisons between two runs on the same test set (`difference`) resample the groups jointly (a
 paired bootstrap) and each run's seeds independently; the difference is significant at 5 % when its
 interval excludes zero. `detectable_difference` turns a standard error into the smallest difference
-a two-sided 5 % test detects with 80 % power.
+a two-sided 5 % test detects with 80 % power. Items that are not shared across seeds (control's
+held-out episodes, drawn per policy seed) have their own estimates over seeds (`summarize_nested`).
 """
 from __future__ import annotations
 
@@ -145,6 +146,61 @@ def t_interval(values, confidence: float = CONFIDENCE) -> list[float | None]:
     from scipy import stats     # here: importing scipy.stats costs ~1 s in every evaluation process
     low, high = stats.t.interval(confidence, len(v) - 1, loc=v.mean(), scale=stats.sem(v))
     return [round(float(low), 4), round(float(high), 4)]
+
+
+# --- episodes nested in seeds: each seed's items are its own (control's held-out episodes) ---------------
+# Episode j of one policy seed and of another are different episodes (eval/control/rollout.py), so no
+# group is shared: each seed's mean already carries its episodes' variance, and resampling groups beside
+# seeds counts it twice (simulated, a between-seed sd of 0.19 at a rate of 0.3: the two-way bootstrap's SE
+# 1.24x, 1.37x, 1.29x the true one at 12 x 10, 30 x 6, 40 x 10 seeds x episodes). The mean of the per-seed
+# means, its SE sd / sqrt(seeds) and Student-t interval are the textbook estimates for equal clusters.
+
+def _row_means(values) -> np.ndarray:
+    """Each seed's mean over its finite items [S] (NaN for a seed with none)."""
+    v = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    finite = np.isfinite(v)
+    count = finite.sum(1)
+    return np.where(count > 0, np.where(finite, v, 0.0).sum(1) / np.maximum(count, 1), np.nan)
+
+
+def _seed_means(values) -> np.ndarray:
+    means = _row_means(values)
+    return means[np.isfinite(means)]
+
+
+def summarize_nested(values) -> dict:
+    """{"mean", "ci95", "n"} of values [seeds, items] whose items differ per seed: the mean of the
+    per-seed means with a Student-t interval over seeds (none for one seed) kept within the items'
+    range (a success rate's in [0, 1]), n = seeds."""
+    v = np.asarray(values, dtype=np.float64)
+    means = _seed_means(v)
+    if not len(means):
+        return {"mean": None, "ci95": [None, None], "n": int(np.atleast_2d(v).shape[0])}
+    low, high = t_interval(means)
+    if low is not None:
+        lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
+        low, high = round(min(max(low, lo), hi), 4), round(min(max(high, lo), hi), 4)
+    return {"mean": round(float(means.mean()), 4), "ci95": [low, high], "n": len(means)}
+
+
+def standard_error_nested(values) -> float:
+    """The standard error of `summarize_nested`'s mean: sd of the per-seed means / sqrt(seeds)."""
+    means = _seed_means(values)
+    return float(means.std(ddof=1) / math.sqrt(len(means))) if len(means) > 1 else float("nan")
+
+
+def difference_nested(a, b) -> dict:
+    """mean(a) - mean(b) for two runs whose seed s saw the same items (control: the same held-out
+    episodes for a run seed, whatever the model): paired by seed, Student-t over the per-seed
+    differences. {"mean", "ci95", "significant"}."""
+    a, b = np.atleast_2d(np.asarray(a, dtype=np.float64)), np.atleast_2d(np.asarray(b, dtype=np.float64))
+    if a.shape[0] != b.shape[0]:
+        raise ValueError(f"the runs have {a.shape[0]} and {b.shape[0]} seeds: not paired by seed")
+    d = _row_means(a) - _row_means(b)
+    d = d[np.isfinite(d)]
+    low, high = t_interval(d)
+    return {"mean": round(float(d.mean()), 4), "ci95": [low, high],
+            "significant": bool(low is not None and (low > 0 or high < 0))}
 
 
 def detectable_difference(se: float, alpha: float = 0.05, power: float = 0.8) -> float:

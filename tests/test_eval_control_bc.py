@@ -120,6 +120,27 @@ def test_lockstep_waves_give_each_episode_what_it_gets_alone(demos):
     assert 0 < waves["max_success"] and len({e["steps"] for e in alone["curve"][-1]["episodes"]}) > 1
 
 
+def test_policy_seeds_over_workers_give_the_bytes_of_one_process(demos):
+    """Two worker processes rebuild the model from its spec and their own envs, and run the same
+    (seed) policies as this process does alone: every curve, episode and loss equal."""
+    import functools
+    from dataclasses import replace
+    from eval.control.bc import load_model
+    cfg = replace(CFG, seeds=(0, 1, 2), steps=40, eval_every=20, episodes=3, horizon=30, envs=2)
+    load = functools.partial(load_model, "random", 0)
+    one = run(load(), cfg, demos=demos, log=lambda m: None)
+    lines = []
+    two = run(load(), cfg, demos=demos, log=lines.append, workers=2, load=load)
+    untimed = lambda result: [[{k: v for k, v in e.items() if k not in ("seconds", "ms_per_step")}  # noqa: E731
+                               for e in r["curve"]] for r in result["runs"]]
+    assert untimed(two) == untimed(one) and len({e["train_loss"] for c in untimed(one) for e in c}) == 6
+    assert [r["seed"] for r in two["runs"]] == [0, 1, 2] and two["items"] == one["items"]
+    heads = [m for m in lines if m.startswith("  ")]
+    assert [m.strip() for m in heads if "seed" in m] == [f"{TASK} / {CAMERA}, {N} demos, seed {s}" for s in (0, 1, 2)]
+    with pytest.raises(ValueError, match="loader"):
+        run(ORACLE, cfg, demos=demos, workers=2)
+
+
 def test_oracle_ignores_images_and_reads_the_state(setup):
     paths, env, *_ = setup
     oracle = frame_input(ORACLE, TASK, env, paths[0]["observations"][0])
@@ -137,14 +158,14 @@ def test_cli_writes_metrics_and_details(demos, tmp_path, capsys):
     assert main(argv) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) == {"success", "final_success"}
-    assert all(set(m) == {"mean", "ci95", "n"} and m["n"] == 3 for m in metrics.values())   # the sample's 3 seeds
+    assert all(set(m) == {"mean", "ci95", "n"} and m["n"] == 5 for m in metrics.values())   # the sample's 5 seeds
     assert "seconds" not in metrics and "seconds" not in (out / "details.json").read_text()   # run info only
     details = json.loads((out / "details.json").read_text())
     assert details["config"]["steps"] == 20 and details["profile"] == "sample" and details["language"] is None
-    assert [e["step"] for e in details["runs"][0]["curve"]] == [10, 20] and len(details["runs"]) == 3
+    assert [e["step"] for e in details["runs"][0]["curve"]] == [10, 20] and len(details["runs"]) == 5
     items = json.loads((out / "items.json").read_text())
     assert items["groups"] == [f"{TASK}/{CAMERA}/5/0", f"{TASK}/{CAMERA}/5/1"]
-    assert np.shape(items["metrics"]["success"]["values"]) == (3, 2)
+    assert np.shape(items["metrics"]["success"]["values"]) == (5, 2)
     timings = json.loads((out / "timings.json").read_text())
     assert timings["details"]["seconds"]["total"] > 0 and all(e["seconds"] > 0 for e in timings["details"]["runs"][0]["curve"])
     assert main(argv[:-2] + ["--resolution", "32", "--out", str(out)]) == 2         # demos are 64 px

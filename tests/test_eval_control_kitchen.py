@@ -80,5 +80,5 @@ def test_bc_on_supplied_kitchen_demos(demos, tmp_path, model, capsys):
     run = details["runs"][0]
     assert [e["step"] for e in run["curve"]] == [10, 20] and run["curve"][0]["episodes"][0]["seed"] not in (0, 1)
     assert set(metrics) == {"success", "final_success"} and 0.0 <= metrics["success"]["mean"] <= 1.0
-    assert metrics["success"]["n"] == 3 and details["language"] is None                      # the sample's seeds
+    assert metrics["success"]["n"] == 5 and details["language"] is None                      # the sample's seeds
     assert json.loads((out / "timings.json").read_text())["details"]["seconds"]["total"] > 0

@@ -115,3 +115,9 @@ def test_episodic_power_is_each_rows_mdd_and_the_designs_at_a_rate_of_one_half()
     assert large["at_half"] <= 0.15 < small["at_half"]               # 180 episodes: 0.148 if seeds agreed
     assert small["rows"]["b"] == 0.0 and small["rows"]["a"] > large["rows"]["a"] > 0
     assert "MDD in success: " in power_heading(large) and power({"a": {"items": {"metrics": {}}}}, "success") == {}
+    nested = row(0.5, 20, 6)                          # control's episodes are drawn per seed: its own SE
+    nested["items"]["design"] = "nested"
+    values = nested["items"]["metrics"]["success"]["values"]
+    assert power({"c": nested}, "success")["rows"]["c"] == round(
+        stats.detectable_difference(stats.standard_error_nested(values)), 3) < round(
+        stats.detectable_difference(stats.standard_error_values(values)), 3)

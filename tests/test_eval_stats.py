@@ -77,3 +77,43 @@ def test_bad_counts_are_refused():
     assert stats.summarize([[0, 0]], [[0, 0]]) == {"mean": None, "ci95": [None, None], "n": 1}
     assert stats.overlaps({"ci95": [0.1, 0.2]}, {"ci95": [0.2, 0.3]}) and not stats.overlaps(
         {"ci95": [0.1, 0.2]}, {"ci95": [0.21, 0.3]})
+
+
+def test_nested_estimates_match_the_spread_of_the_mean_where_the_two_way_bootstrap_overstates_it():
+    """Episodes drawn per seed (control): the seed-level SE matches the true spread of the grand mean
+    over repeated experiments, the two-way bootstrap of shared items overstates it (it counts the
+    episodes' variance twice), and the interval is Student-t over seeds, kept in [0, 1]."""
+    rng = np.random.default_rng(0)
+    S, E = 20, 6
+
+    def experiment():
+        rates = np.clip(rng.normal(0.3, 0.19, S), 0, 1)
+        return (rng.random((S, E)) < rates[:, None]).astype(float)
+
+    runs = [experiment() for _ in range(400)]
+    true_sd = np.std([v.mean() for v in runs])
+    nested = np.mean([stats.standard_error_nested(v) for v in runs])
+    two_way = np.mean([stats.standard_error_values(v, replicates=400) for v in runs[:20]])
+    assert 0.9 < nested / true_sd < 1.1 and two_way / true_sd > 1.15
+    v = runs[0]
+    s = stats.summarize_nested(v)
+    assert s["n"] == S and s["mean"] == round(v.mean(), 4)
+    assert s["ci95"] == [round(x, 4) for x in sps.t.interval(0.95, S - 1, loc=v.mean(1).mean(), scale=sps.sem(v.mean(1)))]
+    assert stats.summarize_nested([[1, 0, 1], [0, 0, 0], [1, 1, 1]])["ci95"] == [0.0, 1.0]     # t spills past [0, 1]
+    assert stats.summarize_nested([[1.0, 0.0]])["ci95"] == [None, None]
+
+
+def test_nested_difference_pairs_by_seed():
+    """Seed s of both runs saw the same episodes: a shift shared by every seed is significant even
+    when the seeds disagree far more than the shift; changes that keep each seed's mean are nothing;
+    seed counts must match."""
+    rng = np.random.default_rng(1)
+    base = np.clip(rng.normal(0.4, 0.25, (12, 1)) + rng.normal(0, 0.02, (12, 8)), 0, 1)
+    shifted = np.clip(base + 0.1, 0, 1)
+    d = stats.difference_nested(shifted, base)
+    assert d["significant"] and d["ci95"][0] > 0 and abs(d["mean"] - (shifted.mean() - base.mean())) < 1e-4
+    swapped = base.copy()
+    swapped[:, ::2], swapped[:, 1::2] = base[:, ::2] + 0.05, base[:, 1::2] - 0.05     # each seed's mean kept
+    assert stats.difference_nested(swapped, base) == {"mean": 0.0, "ci95": [0.0, 0.0], "significant": False}
+    with pytest.raises(ValueError, match="paired by seed"):
+        stats.difference_nested(base[:3], base)

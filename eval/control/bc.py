@@ -7,13 +7,15 @@ demos' cached features: MSE to the expert action, Adam, minibatches drawn with r
 ``np.random.choice``), evaluated every `eval_every` steps and at the last on held-out episodes
 (`rollout`). The paper's protocol (paper l.976): 20k steps of batch 32, evaluated every 5,000 steps
 on 50 held-out episodes, reporting the best evaluation; `eval_every=1000` is R3M's code. Held-out
-episodes run `envs` at a time in lockstep, one batched encode a step (`rollout`; benchmarks/control_rollouts.py). The run's
+episodes run `envs` at a time in lockstep, one batched encode a step (`rollout`; benchmarks/control_rollouts.py),
+and the (n, seed) runs over `--workers` processes, each on one thread, the bytes the same for any
+count (`eval.seeds`; benchmarks/control_workers.py). The run's
 seed seeds the policy's initialisation, its minibatches and its held-out episodes. No backbone gets
 language unless `language` is set (paper l.389; see `inputs`).
 
 `success` is reported as R3M does, each seed's best evaluation, as a mean with a 95 % interval
-(`eval.stats.summarize_values`: seeds and held-out episodes resampled together, n = seeds);
-`final_success` the same for the last evaluation. Differences from R3M: it re-encodes every
+(`eval.stats.summarize_nested`: each seed's held-out episodes are its own, so the interval is
+Student-t over the per-seed means, n = seeds); `final_success` the same for the last evaluation. Differences from R3M: it re-encodes every
 minibatch (the same features, a frozen encoder being deterministic), and counts steps in epochs of
 floor(frames / 32) minibatches, evaluating at the end of an epoch that crosses a multiple of the
 period, where here evaluations fall exactly on the multiples; every evaluation of a run uses the same
@@ -29,6 +31,7 @@ successes for paired comparisons) and timings.json; exit status 2 on missing sim
 """
 from __future__ import annotations
 
+import functools
 import statistics
 import time
 from collections.abc import Callable
@@ -43,11 +46,12 @@ import torch.nn.functional as F
 from .. import stats
 from ..command import Command, UsageError
 from ..driver import RunOptions, begin, finish, log, resolve
-from ..features import cache_root
+from ..features import FeatureTable, cache_root
 from ..fit import random_batches, steps
+from ..seeds import map_seeds
 from .demos import DEFAULT_TASKS, load_demos, write_demos
 from .envs import make_env
-from .inputs import frame_input
+from .inputs import ORACLE, frame_input
 from .policy import BCPolicy
 from .rollout import evaluate, held_out_seeds
 
@@ -77,6 +81,7 @@ class ControlConfig:
 @dataclass(kw_only=True)
 class ControlOptions(RunOptions):
     demos: Path | None = None         # demo folder, <demos>/<camera>/<task>.pickle (default: one in the cache)
+    workers: int = 1                  # processes running the (demo count, seed) policies (the same bytes for any count)
 
 
 def demo_root(cfg: ControlConfig, demos: str | Path | None, cache=None) -> Path:
@@ -130,18 +135,65 @@ def train_run(frames, envs: list, table, proprio: torch.Tensor, actions: torch.T
             "seconds": {"train": round(t_train, 2), "evaluate": round(sum(e["seconds"] for e in curve), 2)}}
 
 
+@dataclass
+class Setting:
+    """What every policy run of one (task, camera) reads: sent to each worker process once."""
+    load: Callable[[], object]        # () -> the model (featurizer or ORACLE), rebuilt in a worker
+    task: str
+    camera: str
+    cfg: ControlConfig
+    example_obs: np.ndarray           # one observation (sizes the oracle's token)
+    table: FeatureTable
+    proprio: torch.Tensor
+    actions: torch.Tensor
+    exclude: set[int]                 # the demos' reset seeds, never held out
+
+    @property
+    def key(self) -> tuple:
+        return self.cfg.env, self.task, self.camera, self.cfg.resolution
+
+
+_live: dict[tuple, tuple] = {}        # this process's (frames, envs) per setting: made once, reused by every run
+
+
+def _frames_and_envs(setting: Setting) -> tuple:
+    if setting.key not in _live:      # a worker's first run of this setting (the parent registers its own)
+        cfg = setting.cfg
+        envs = [make_env(cfg.env, setting.task, setting.camera, cfg.resolution) for _ in range(min(cfg.envs, cfg.episodes))]
+        _live[setting.key] = frame_input(setting.load(), setting.task, envs[0], setting.example_obs, cfg.language), envs
+    return _live[setting.key]
+
+
+def policy_run(setting: Setting, n_frames: int, seed: int) -> tuple[dict, list[str]]:
+    """`train_run` of one (demo frames, seed) in this process, with its log lines."""
+    frames, envs = _frames_and_envs(setting)
+    lines: list[str] = []
+    result = train_run(frames, envs, setting.table, setting.proprio, setting.actions, n_frames, seed, setting.cfg,
+                       setting.exclude, lines.append)
+    return result, lines
+
+
+def load_model(spec: str, seed: int):
+    """`--model` as control runs it (picklable, so a worker can rebuild it)."""
+    return resolve(spec, seed, oracle=functools.partial(str, ORACLE))
+
+
 def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None, cache=None,
-        log: Callable[[str], None] = print) -> dict:
-    """`model`: a featurizer (`eval.featurizer`) or "oracle". Every (task, camera, n, seed) run."""
+        log: Callable[[str], None] = print, workers: int = 1, load: Callable[[], object] | None = None) -> dict:
+    """`model`: a featurizer (`eval.featurizer`) or "oracle". Every (task, camera, n, seed) run, over
+    `workers` processes, which rebuild the model with `load` (a picklable () -> model)."""
     cfg = cfg or ControlConfig()
     if not cfg.eval_every >= 1 or not cfg.steps >= 1 or not cfg.envs >= 1 or not all(n >= 1 for n in cfg.demos_per_task):
         raise ValueError("steps, eval_every, envs and every demo count must be >= 1")
+    if workers < 1 or (workers > 1 and load is None):
+        raise ValueError(f"workers must be >= 1 (got {workers}), and more than one needs a model loader")
     start, root, runs, tables = time.perf_counter(), demo_root(cfg, demos, cache), [], []
     for task in cfg.tasks:
         for camera in cfg.cameras:
             t0 = time.perf_counter()
             envs = [make_env(cfg.env, task, camera, cfg.resolution)]   # first: is the simulator installed?
             env = envs[0]
+            setting = None
             try:
                 envs += [make_env(cfg.env, task, camera, cfg.resolution) for _ in range(min(cfg.envs, cfg.episodes) - 1)]
                 if cfg.horizon > env.max_horizon:
@@ -152,24 +204,34 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                 table, cache_file, hit = frames.table(paths, cache)
                 t2 = time.perf_counter()
                 obs = np.concatenate([p["observations"] for p in paths])
-                proprio = torch.as_tensor(obs[:, :env.proprio_dim], dtype=torch.float32)
-                actions = torch.as_tensor(np.concatenate([p["actions"] for p in paths]), dtype=torch.float32)
                 ends = np.cumsum([len(p["actions"]) for p in paths])
-                exclude = {int(p["init_state"]["seed"]) for p in paths if "init_state" in p}
+                setting = Setting(load, task, camera, cfg, paths[0]["observations"][0], table,
+                                  torch.as_tensor(obs[:, :env.proprio_dim], dtype=torch.float32),
+                                  torch.as_tensor(np.concatenate([p["actions"] for p in paths]), dtype=torch.float32),
+                                  {int(p["init_state"]["seed"]) for p in paths if "init_state" in p})
+                _live[setting.key] = frames, envs
                 tables.append({"task": task, "camera": camera, "language": frames.language,
                                "frames": int(ends[-1]), "feature_cache": cache_file,
                                "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
                                "seconds": {"demos": round(t1 - t0, 2), "features": round(t2 - t1, 2)}})
                 log(f"control: {task} / {camera}: {len(paths)} demos, {ends[-1]} frames, features "
                     f"{tuple(table.tokens.shape)} ({'cached' if hit else 'computed'})")
-                for n in cfg.demos_per_task:
-                    for seed in cfg.seeds:
-                        log(f"  {task} / {camera}, {n} demos, seed {seed}")
-                        result = train_run(frames, envs, table, proprio, actions, int(ends[n - 1]), seed, cfg,
-                                           exclude, log)
-                        runs.append({"task": task, "camera": camera, "n_demos": n, "seed": seed,
-                                     "demo_frames": int(ends[n - 1]), **result})
+                todo = [(n, seed) for n in cfg.demos_per_task for seed in cfg.seeds]
+                done = iter(todo)
+
+                def report(out, task=task, camera=camera):
+                    n, seed = next(done)
+                    log(f"  {task} / {camera}, {n} demos, seed {seed}")
+                    for line in out[1]:
+                        log(line)
+
+                results = map_seeds(policy_run, [(int(ends[n - 1]), seed) for n, seed in todo], workers,
+                                    shared=(setting,), each=report)
+                runs += [{"task": task, "camera": camera, "n_demos": n, "seed": seed, "demo_frames": int(ends[n - 1]),
+                          **result} for (n, seed), (result, _) in zip(todo, results)]
             finally:
+                if setting is not None:
+                    _live.pop(setting.key, None)
                 for e in envs:
                     e.close()
     languages = {t["language"] for t in tables}
@@ -182,7 +244,8 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
 
 def items(runs: list[dict]) -> dict:
     """Per-episode successes [seeds, groups] of each seed's best and last evaluation; a group is one
-    (task, camera, demo count, held-out episode index), in the same order for every model."""
+    (task, camera, demo count, held-out episode index), in the same order for every model. Episode j
+    of seed s is the same for every model, not for every seed (`design`: nested)."""
     settings = list(dict.fromkeys((r["task"], r["camera"], r["n_demos"]) for r in runs))
     seeds = list(dict.fromkeys(r["seed"] for r in runs))
     by = {(r["task"], r["camera"], r["n_demos"], r["seed"]): r for r in runs}
@@ -194,7 +257,7 @@ def items(runs: list[dict]) -> dict:
         return next(e for e in r["curve"] if e["step"] == r["best_step"])
 
     groups = [f"{t}/{c}/{n}/{j}" for t, c, n in settings for j in range(len(by[(t, c, n, seeds[0])]["curve"][0]["episodes"]))]
-    return {"groups": groups, "seeds": seeds,
+    return {"groups": groups, "seeds": seeds, "design": "nested",     # episode j differs by seed (rollout.py)
             "metrics": {"success": {"values": values(best)}, "final_success": {"values": values(lambda r: r["curve"][-1])}}}
 
 
@@ -217,16 +280,15 @@ def summarize(runs: list[dict]) -> dict:
 def main(opts: ControlOptions, cfg: ControlConfig) -> int:
     """`python -m eval control`: every run, results written under `--out`."""
     from .envs import EnvUnavailable
-    from .inputs import ORACLE
     begin(opts)
     try:
-        model = resolve(opts.model, cfg.seeds[0], oracle=lambda: ORACLE)
-        result = run(model, cfg, demos=opts.demos, cache=opts.cache, log=log)
+        load = functools.partial(load_model, opts.model, cfg.seeds[0])
+        result = run(load(), cfg, demos=opts.demos, cache=opts.cache, log=log, workers=opts.workers, load=load)
     except (EnvUnavailable, FileNotFoundError, ValueError) as e:
         raise UsageError(str(e)) from None
     result["profile"] = opts.profile
     items_ = result.pop("items")
-    result["metrics"] = metrics = {name: stats.summarize_values(m["values"]) for name, m in items_["metrics"].items()}
+    result["metrics"] = metrics = {name: stats.summarize_nested(m["values"]) for name, m in items_["metrics"].items()}
     return finish(result, opts.out or Path("results/eval/control") / str(result["model"]), metrics, items_)
 
 

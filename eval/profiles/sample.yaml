@@ -27,11 +27,11 @@ refer:                    # refer by selection (eval/refer/select.py): the proxy
   lr: 0.003               # falling): raw pixels 0.299 below position-only tokens 0.407; at 12 of 3e-3, 0.536 vs 0.450
   batch_size: 64          # (2 seeds, with the box projected apart: eval/refer/select.py SelectHead)
   box_norm: true          # paper protocol only: boxes predicted as offsets from the training mean box
-control:                  # one task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 3 seeds,
+control:                  # one task whose expert finishes in ~70-100 steps: 1 camera x 5 demos x 5 seeds,
   tasks: [button-press-topdown]   # 800 steps evaluated at 400 and 800 on 3 episodes of at most 100 steps
-  cameras: [corner]       # at 128 px: ~65 s a tiny ViT on 2 cores, the oracle ~15 s
+  cameras: [corner]       # at 128 px: ~65 s a tiny ViT on 2 cores (--workers 2), the oracle ~15 s
   demos_per_task: [5]
-  seeds: [0, 1, 2]
+  seeds: [0, 1, 2, 3, 4]
   steps: 800
   eval_every: 400
   episodes: 3

@@ -99,7 +99,7 @@ stages:                  # --- data: the root's data stages on more clips, tasks
     do:
       wdir: ../..
       cmd: python -m eval control --model runs/claims/${item.model}/export --extractor ${item.extractor}
-        --profile ${evaluate.profile} ${claims_eval.control_args} --cache ${evaluate.cache}
+        --profile ${evaluate.profile} ${claims_eval.control_args} --workers ${workers} --cache ${evaluate.cache}
         --out results/claims/eval/control/${key}
       deps: ["runs/claims/${item.model}/export", eval, models, pipeline]
       params: &control-params [params.yaml: [evaluate.profile], experiments/claims/params.yaml: [claims_eval.control_args]]
@@ -111,7 +111,7 @@ stages:                  # --- data: the root's data stages on more clips, tasks
     do:
       wdir: ../..
       cmd: python -m eval control --model ${item} --profile ${evaluate.profile} ${claims_eval.control_args}
-        --cache ${evaluate.cache} --out results/claims/eval/control/${item}
+        --workers ${workers} --cache ${evaluate.cache} --out results/claims/eval/control/${item}
       deps: [eval, models, pipeline]
       params: *control-params
       outs: ["results/claims/eval/control/${item}/details.json": {cache: false},

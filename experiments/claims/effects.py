@@ -3,7 +3,8 @@
 A row is one evaluation run's folder (`metrics.json`, `details.json`, `items.json`). Two rows on the
 same test items are compared by the paired bootstrap of `eval/report.py` (test items resampled
 jointly, each run's seeds independently), so the interval covers head or policy seeds and which
-test scenes were drawn.
+test scenes were drawn; control's rows, whose held-out episodes are drawn per seed, pair by seed
+(Student-t over the per-seed differences, eval/stats.py `difference_nested`).
 
 Verdict, for an effect signed so that positive is the paper's direction, with 95 % interval
 [low, high] and the paper's effect size E (or, where the paper gives no number, the smallest effect
@@ -18,7 +19,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from eval.report import paired_difference
+from eval.report import nested, paired_difference
 
 REPRODUCED, NOT_REPRODUCED, INCONCLUSIVE = "reproduced", "not reproduced", "inconclusive"
 
@@ -44,8 +45,9 @@ def read_row(folder: Path) -> dict:
 
 def difference(a: dict, b: dict, metric: str) -> dict:
     """mean(a) - mean(b) of `metric` for two rows on the same test items: {"mean", "ci95", "n"},
-    n = the test items (groups) resampled."""
+    n = the test items (groups) resampled, or the seeds paired for nested items (control)."""
     d = paired_difference(a["items"], b["items"], metric)
     if d is None:
         raise ValueError(f"the rows do not share test items, or lack {metric!r}: not a paired comparison")
-    return {"mean": d["mean"], "ci95": d["ci95"], "n": len(a["items"]["groups"])}
+    n = len(a["items"]["seeds"]) if nested(a["items"]) else len(a["items"]["groups"])
+    return {"mean": d["mean"], "ci95": d["ci95"], "n": n}
