@@ -62,7 +62,8 @@ _GRASP = ("grasp `top1_pct` of {a} minus {b} (" + _SEEDS + "; paired bootstrap o
           "paper: Top-1 % {pa} vs {pb}")
 _REFER = ("refer `acc25` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "
           "paper: total {pa} vs {pb}")
-_CONTROL = ("control `success` of {a} minus {b} (3 policy seeds x 5 held-out episodes, paired over episodes); "
+_CONTROL = ("control `success` of {a} minus {b} (policy seeds x held-out episodes as `claims_eval.control_args`; "
+            "paired by seed, whose held-out episodes both share; Student-t over seeds); "
             "paper (Franka Kitchen, n = 10 demos, l.923-927): {pa} vs {pb} %")
 
 CLAIMS: tuple[Claim, ...] = (
