@@ -133,11 +133,12 @@ def _cell(m: dict) -> str:
 
 def markdown(report: dict, sig: dict, notes: dict, calibrations: dict, figures: dict, powers: dict | None = None) -> str:
     lines = ["# Evaluation report", "",
-             "Every number is a mean with a 95 % interval (" + stats.METHOD + "; episodic tasks resample seeds "
-             "and episodes the same way); n = head seeds (grasp, refer), policy seeds (control, imitate) or "
-             "episodes (intent). ▲ / ▼: significantly above / below the frozen random network (paired bootstrap "
-             "over the shared test items, 5 %); = : not distinguishable from it. Baselines are listed below the "
-             "models.", ""]
+             "Every number is a mean with a 95 % interval (" + stats.METHOD + "; imitation and intent resample "
+             "seeds and episodes the same way; control, whose held-out episodes are drawn per policy seed, takes a "
+             "Student-t interval over the seeds' means); n = head seeds (grasp, refer), policy seeds (control, "
+             "imitate) or episodes (intent). ▲ / ▼: significantly above / below the frozen random network (paired "
+             "bootstrap over the shared test items, 5 %; control: paired by seed); = : not distinguishable from "
+             "it. Baselines are listed below the models.", ""]
     for task, rows in report.items():
         headline, metrics = columns(task, rows)
         metrics = [m for m in metrics if any(m in row for row in rows.values())]
