@@ -89,10 +89,11 @@ def tiny_repro(tmp_path_factory, request) -> tuple[Path, str, subprocess.Popen |
     text = stages.read_text()
     assert text.count("--out results/eval/intent") == 1
     text = text.replace("--out results/eval/intent", "--episodes 2 --out results/eval/intent")
-    # the 2 head seeds of each grasp/refer stage in-process: a worker pool's start-up costs more than tiny seeds
-    # (the same bytes on any worker count: test_eval_harness); data and proxy stages keep 2 workers
+    # the 2 seeds of each grasp/refer/control stage in-process: a worker pool's start-up costs more than tiny seeds
+    # (the same bytes on any worker count: test_eval_harness, test_eval_control_bc); data and proxy stages keep 2
     heads = "--workers ${workers} --cache ${evaluate.cache}"
-    assert text.count(heads) == 2       # evaluate's (evaluate-released merges it) and baseline-grasp's (baseline-refer's)
+    assert text.count(heads) == 4       # evaluate's (evaluate-released merges it), baseline-grasp's (baseline-refer's),
+                                        # control's and control-baseline's
     stages.write_text(text.replace(heads, "--workers 1 --cache ${evaluate.cache}"))
     commit(work, "code")
     beside = None
