@@ -44,19 +44,19 @@ def map_seeds(fn: Callable, jobs: Sequence[tuple], workers: int = 1, shared: tup
     `each(result)` is called as each result arrives, in order (progress lines)."""
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    out = []
     if workers == 1 or len(jobs) == 1:
-        for job in jobs:
-            out.append(_one_thread(fn, (*shared, *job)))
-            if each is not None:
-                each(out[-1])
-        return out
+        return _collect((_one_thread(fn, (*shared, *job)) for job in jobs), each)
     ctx = mp.get_context("forkserver" if os.name == "posix" else "spawn")
     if os.name == "posix":
         ctx.set_forkserver_preload(PRELOAD)
     with ctx.Pool(min(workers, len(jobs)), initializer=_receive, initargs=(shared,)) as pool:
-        for result in pool.imap(_in_worker, [(fn, job) for job in jobs], chunksize=1):
-            out.append(result)
-            if each is not None:
-                each(result)
+        return _collect(pool.imap(_in_worker, [(fn, job) for job in jobs], chunksize=1), each)
+
+
+def _collect(results, each: Callable | None) -> list:
+    out = []
+    for result in results:
+        out.append(result)
+        if each is not None:
+            each(result)
     return out

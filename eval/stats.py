@@ -156,11 +156,8 @@ def t_interval(values, confidence: float = CONFIDENCE) -> list[float | None]:
 # means, its SE sd / sqrt(seeds) and Student-t interval are the textbook estimates for equal clusters.
 
 def _row_means(values) -> np.ndarray:
-    """Each seed's mean over its finite items [S] (NaN for a seed with none)."""
-    v = np.atleast_2d(np.asarray(values, dtype=np.float64))
-    finite = np.isfinite(v)
-    count = finite.sum(1)
-    return np.where(count > 0, np.where(finite, v, 0.0).sum(1) / np.maximum(count, 1), np.nan)
+    """Each seed's mean over its finite items [S] (NaN for a seed with none): `_per_seed` of the values."""
+    return _per_seed(*_as_values(values))
 
 
 def _seed_means(values) -> np.ndarray:
