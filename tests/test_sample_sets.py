@@ -17,8 +17,8 @@ import yaml  # noqa: E402
 from pipeline.__main__ import main  # noqa: E402
 from pipeline.sample import CAMERA_SETS, CAMERAS, CAPTIONS, TASK_SETS, TASKS, VIDEO_DIR, listing_path  # noqa: E402
 from pipeline.sample.captions import class_ids  # noqa: E402
-from pipeline.sample.plan import (CAMERA_WIDTHS, CLAIMS_TASKS, make_specs, plan_clips, resolve_cameras,  # noqa: E402
-                                  resolve_tasks)
+from pipeline.sample.plan import (CAMERA_WIDTHS, CLAIMS_TASKS, GROUNDED_TASKS, family, make_specs,  # noqa: E402
+                                  plan_clips, resolve_cameras, resolve_tasks)
 
 
 def evaluation_tasks_and_cameras() -> tuple[set[str], set[str]]:
@@ -126,7 +126,8 @@ def test_rolled_camera_table_matches_the_poses():
         env.reset()
     try:
         names = [mujoco.mj_id2name(env.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(env.model.ncam)]
-        assert set(CAMERA_WIDTHS) - set(ORBIT_CAMERAS) <= set(names) and ROLLED_CAMERAS <= set(names)
+        metaworld = {c for c in CAMERA_WIDTHS if family(c) == "metaworld"}
+        assert metaworld - set(ORBIT_CAMERAS) <= set(names) and ROLLED_CAMERAS <= set(names)
         assert {c for c in names if is_rolled(env.data, c)} == ROLLED_CAMERAS
     finally:
         env.close()

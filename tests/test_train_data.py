@@ -113,3 +113,22 @@ def test_embed_is_deterministic_and_keyed_by_caption(embedded, tmp_path):
     for r in index:
         assert t["input_ids"][r["row"]].tolist() == caps[r["id"]]["input_ids"]
     assert len({r["row"] for r in index}) == t["features"].shape[0] < len(index)   # shared captions stored once
+
+
+def test_shuffled_captions_are_another_clip_s_and_the_same_every_time(embedded):
+    """The caption-shuffle control: clip r reads clip source[r]'s caption (never its own), each caption
+    once, the cached features moving with their tokens; a seed fixes the draw."""
+    from train.data import Captions, derangement
+
+    m, _ = embedded
+    ids = pq.read_table(m / "captions.parquet").column("id").to_pylist()
+    true, shuffled = Captions(m, features=True), Captions(m, features=True, shuffle=1)
+    source = derangement(len(ids), 1)
+    assert (source != np.arange(len(ids))).all() and sorted(source) == list(range(len(ids)))
+    for i, r in zip(ids, source):
+        got, want = shuffled.item(i), true.item(ids[r])
+        assert all(torch.equal(got[k], want[k]) for k in ("input_ids", "attention_mask", "lang_features"))
+    assert np.array_equal(derangement(50, 3), derangement(50, 3))
+    assert not np.array_equal(derangement(50, 3), derangement(50, 4))
+    with pytest.raises(ValueError, match="at least 2 clips"):
+        derangement(1, 0)

@@ -114,12 +114,23 @@ class TensorRows:
             os.close(self.fd)
 
 
+def derangement(n: int, seed: int) -> np.ndarray:
+    """source[r] != r for every r (n >= 2): the rows of a random order, each sent to the next one's."""
+    if n < 2:
+        raise ValueError(f"shuffling captions needs at least 2 clips, got {n}")
+    order = np.random.default_rng([seed, 0x5EED]).permutation(n)
+    source = np.empty(n, dtype=np.int64)
+    source[order] = np.roll(order, -1)
+    return source
+
+
 class Captions:
     """Token ids, masks and (optionally) cached LM features by clip id, held as NumPy columns; the
     features stay on disk and each row is read when asked for (`TensorRows`, opened lazily by the
-    process that reads), so no process holds them whole."""
+    process that reads), so no process holds them whole. `shuffle`: a seed; each clip then gets the
+    caption of another (`derangement`), the caption-shuffle control of the claims experiment."""
 
-    def __init__(self, manifests: Path, features: bool):
+    def __init__(self, manifests: Path, features: bool, shuffle: int | None = None):
         caps = read_parquet(captions_path(manifests), columns=["id", "input_ids", "attention_mask"])
         self.keys = ClipKeys(caps.column("id"), str(captions_path(manifests)))
         n = caps.num_rows
@@ -145,6 +156,7 @@ class Captions:
                     raise KeyError(f"{d}/index.parquet has no features for clip {missing[0]} "
                                    f"({len(missing)} clips): run `python -m pipeline embed` again")
                 self.feature_row = rows[np.array(at, dtype=np.int64)].astype(np.int64)
+        self.source = None if shuffle is None else derangement(n, int(shuffle))
         pa.default_memory_pool().release_unused()     # the tables read are gone: give their pages back
 
     def _feature(self, row: int) -> torch.Tensor:
@@ -156,6 +168,8 @@ class Captions:
         r = self.keys.find(clip_id)
         if r is None:
             raise KeyError(f"clip {clip_id} has no caption in captions.parquet")
+        if self.source is not None:
+            r = int(self.source[r])
         out = {"input_ids": torch.from_numpy(self.ids[r].astype(np.int64)),
                "attention_mask": torch.from_numpy(self.mask[r].astype(np.int64))}
         if self.features_path is not None:

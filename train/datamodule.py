@@ -26,7 +26,7 @@ class PretrainData(L.LightningDataModule):
     def __init__(self, manifests: str = "manifests", shards: str = "shards", batch_size: int = 8,
                  num_workers: int | None = 0, features: bool = True, validate: bool = True, seed: int = 0,
                  frame_rule: Literal["paper", "reference"] | None = None, preprocess: Literal["v2", "v1"] | None = None,
-                 pin_memory: bool | None = None, persistent_workers: bool = True):
+                 pin_memory: bool | None = None, persistent_workers: bool = True, shuffle_captions: int | None = None):
         """What the model determines (example kind, alpha, resolution, captions, pixel scaling) comes
         from `connect()`, which the training module calls in its `setup`.
 
@@ -43,6 +43,9 @@ class PretrainData(L.LightningDataModule):
             pin_memory: page-locked batches for faster host-to-GPU copies; null: on when training on a GPU
             persistent_workers: keep the worker processes from one epoch to the next (one loader serves
                 every epoch, switching its index file); applies when num_workers > 0
+            shuffle_captions: a seed: every clip reads another clip's caption (a derangement drawn from
+                it, train and validation alike), the control that tells whether a model uses what its
+                caption says; null: each clip its own caption
         """
         super().__init__()
         self.save_hyperparameters()
@@ -88,7 +91,7 @@ class PretrainData(L.LightningDataModule):
         self._check_epoch(epoch)
         if self._shared is None:
             self._shared = (FrameStore(h.manifests, h.shards),
-                            Captions(Path(h.manifests), self.use_features) if n.captions else None)
+                            Captions(Path(h.manifests), self.use_features, h.shuffle_captions) if n.captions else None)
         store, captions = self._shared
         return EpochDataset(h.manifests, h.shards, epoch, n.kind, self.transform, n.captions,
                             self.use_features, n.alpha, n.n_patches, h.seed, store=store, captions=captions)

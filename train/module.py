@@ -99,9 +99,16 @@ class PretrainModule(L.LightningModule):
         self.log("train/lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False)
         return out["loss"]
 
+    def on_validation_epoch_start(self) -> None:
+        self.val_batches: dict[str, list[float]] = {}
+
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         g = torch.Generator().manual_seed(self.hparams.seed * 1_000_003 - 1 - batch_idx)
-        self._log_terms(self.net(batch, generator=g), "val", batch["frames"].shape[0])
+        out = self.net(batch, generator=g)
+        self._log_terms(out, "val", batch["frames"].shape[0])
+        for k in ("recon", "lm", "mlm"):     # per batch: every model sees the same batches and masks, so
+            if k in out:                      # two runs' validation losses pair batch by batch (claims)
+                self.val_batches.setdefault(k, []).append(round(float(out[k]), 6))
 
     def _effective_batch(self) -> int:
         if self.hparams.effective_batch:
@@ -148,5 +155,6 @@ class PretrainModule(L.LightningModule):
                      if k.endswith("_epoch") or k.startswith("val/")}
             path = Path(self.hparams.metrics_file)
             path.parent.mkdir(parents=True, exist_ok=True)
+            batches = {f"val_batches/{k}": v for k, v in getattr(self, "val_batches", {}).items()}
             write_json(path, {"model": self.hparams.model, "epochs": self.trainer.current_epoch,
-                              "steps": self.global_step, **final}, sort_keys=False)
+                              "steps": self.global_step, **final, **batches}, sort_keys=False)

@@ -23,7 +23,7 @@ import numpy as np
 from . import captions
 from ..io import write_json
 from .files import write_webm
-from .plan import HEIGHT, MAX_WIDTH, ClipSpec, make_specs, resolve_cameras, resolve_tasks
+from .plan import HEIGHT, MAX_WIDTH, ClipSpec, family, make_specs, resolve_cameras, resolve_tasks
 
 VIDEO_DIR = "20bn-something-something-v2"
 MARKER = ".voltron-sample"      # marks a folder this generator may overwrite
@@ -133,20 +133,28 @@ def _drop_sim() -> None:
 
 def _render_run(run: list[ClipSpec], video_dir: Path) -> list[ClipResult]:
     global _SIM
+    from .grounded import TableSim
     from .rollout import TaskSim
 
-    if _SIM is None or _SIM.task != run[0].task:
+    grounded = family(run[0].task) == "grounded"    # one tabletop world serves every grounded motion
+    if _SIM is None or _SIM.task != ("grounded" if grounded else run[0].task):
         _drop_sim()
-        _SIM = TaskSim(run[0].task, HEIGHT, MAX_WIDTH)
+        _SIM = TableSim(HEIGHT, MAX_WIDTH) if grounded else TaskSim(run[0].task, HEIGHT, MAX_WIDTH)
     return [_render_clip(_SIM, spec, video_dir) for spec in run]
 
 
 def _render_clip(sim, spec: ClipSpec, video_dir: Path) -> ClipResult:
+    from . import grounded
     from .rollout import record
 
     physics_ss, caption_ss = spec.seed_sequence().spawn(2)
-    rec = record(sim, spec.camera, spec.width, np.random.default_rng(physics_ss))
-    template, placeholders = captions.choose(spec.task, rec.direction, np.random.default_rng(caption_ss))
+    if family(spec.task) == "grounded":
+        clip = grounded.record(sim, spec.task, spec.camera, spec.width, np.random.default_rng(physics_ss))
+        frames, template, placeholders, attempts = clip.frames, clip.template, clip.placeholders, 1
+    else:
+        rec = record(sim, spec.camera, spec.width, np.random.default_rng(physics_ss))
+        template, placeholders = captions.choose(spec.task, rec.direction, np.random.default_rng(caption_ss))
+        frames, attempts = rec.frames, rec.attempts
     path = video_dir / f"{spec.id}.webm"
-    write_webm(path, rec.frames)
-    return ClipResult(spec.index, len(rec.frames), template, placeholders, rec.attempts, path.stat().st_size)
+    write_webm(path, frames)
+    return ClipResult(spec.index, len(frames), template, placeholders, attempts, path.stat().st_size)

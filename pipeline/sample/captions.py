@@ -277,9 +277,15 @@ def fill(template: str, placeholders: list[str]) -> str:
     return parts[0] + "".join(p + rest for p, rest in zip(placeholders, parts[1:]))
 
 
+def templates(task: str) -> list[str]:
+    """Every template a clip of `task` may be captioned with (Meta-World or grounded tabletop)."""
+    from .grounded import MOTIONS
+    return list(MOTIONS[task]) if task in MOTIONS else [v["template"] for v in CAPTIONS[task]]
+
+
 def class_ids(tasks: list[str] | tuple[str, ...]) -> dict[str, str]:
     """labels.json: every template of `tasks`, brackets removed, -> "0", "1", ... in sorted order."""
-    keys = sorted({label_key(v["template"]) for t in tasks for v in CAPTIONS[t]})
+    keys = sorted({label_key(t) for task in tasks for t in templates(task)})
     return {k: str(i) for i, k in enumerate(keys)}
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..render import ORBIT_CAMERAS
+from . import grounded
 from .captions import CAPTIONS
 
 #: Meta-World v3 tasks, each driven by its scripted expert policy (order = round-robin order).
@@ -35,7 +36,8 @@ HEIGHT = 240
 #: to right" captions ill-defined. corner* are mounted rolled by 180 degrees and topview is not
 #: (`render.ROLLED_CAMERAS`); the orbit views are upright free cameras.
 CAMERA_WIDTHS: dict[str, int] = {**CAMERAS, "corner2": 427, "topview": 320,
-                                 "orbit-0": 427, "orbit-225": 360, "orbit-270": 427, "orbit-315": 320}
+                                 "orbit-0": 427, "orbit-225": 360, "orbit-270": 427, "orbit-315": 320,
+                                 **{c: grounded.WIDTH for c in grounded.CAMERAS}}
 MAX_WIDTH = max(CAMERA_WIDTHS.values())     # every renderer's buffer width, whatever the cameras
 
 #: Meta-World v3 tasks that no evaluation uses (eval/control, eval/imitate, eval/intent), nor any
@@ -53,17 +55,30 @@ CLAIMS_TASKS: tuple[str, ...] = (
     "window-open",
 )
 
+#: The grounded tabletop motions (`grounded.MOTIONS`): tasks of their own scene and cameras, captioned
+#: per clip with the objects' attributes and where the moved one went.
+GROUNDED_TASKS: tuple[str, ...] = tuple(grounded.MOTIONS)
+
 #: Named sets for ``--tasks`` / ``--cameras``. `claims` cameras: none is a view an evaluation renders
 #: (they use corner, corner4 and topview), and there are more of them than in `sample`. corner3 looks
 #: down from high on the right; the four orbit views look from the robot's left and from in front of
 #: the table (`render.ORBIT_CAMERAS`), at least 45 degrees of azimuth from every evaluation camera.
 #: corner2 is not in it: no evaluation names it, but it looks along corner4's axis from 0.73 m further
 #: back, the same view.
-TASK_SETS: dict[str, tuple[str, ...]] = {"sample": TASKS, "claims": CLAIMS_TASKS}
+#: `grounded` are the tabletop motions and their cameras. Sets combine (``--tasks claims,grounded``);
+#: each scene family (Meta-World, grounded tabletop) then gets an equal share of the clips, each from
+#: the named cameras of its own family (`plan_clips`).
+TASK_SETS: dict[str, tuple[str, ...]] = {"sample": TASKS, "claims": CLAIMS_TASKS, "grounded": GROUNDED_TASKS}
 CAMERA_SETS: dict[str, dict[str, int]] = {
     "sample": CAMERAS,
     "claims": {c: CAMERA_WIDTHS[c] for c in ("corner3", *ORBIT_CAMERAS)},
+    "grounded": {c: CAMERA_WIDTHS[c] for c in grounded.CAMERAS},
 }
+
+
+def family(name: str) -> str:
+    """The scene family of a task or camera: "grounded" (tabletop) or "metaworld"."""
+    return "grounded" if name in grounded.MOTIONS or name in grounded.CAMERAS else "metaworld"
 
 #: Real Sth-Sth-v2 ids run from 1 to 220847; sample ids are drawn from the same range.
 ID_RANGE = 220847
@@ -88,10 +103,9 @@ class ClipSpec:
 
 
 def _names(kind: str, spec, sets: dict, known) -> list[str]:
-    """A set name, or a comma list / sequence of distinct known names, as a list of names."""
-    if isinstance(spec, str) and spec in sets:
-        return list(sets[spec])
-    names = [n.strip() for n in spec.split(",") if n.strip()] if isinstance(spec, str) else list(spec)
+    """A comma list / sequence of set names and known names, as a list of distinct names."""
+    words = [n.strip() for n in spec.split(",") if n.strip()] if isinstance(spec, str) else list(spec)
+    names = [n for w in words for n in (sets[w] if w in sets else (w,))]
     if not names:
         raise ValueError(f"no {kind} named in {spec!r}")
     for i, name in enumerate(names):
@@ -108,7 +122,7 @@ def resolve_tasks(tasks=None) -> tuple[str, ...]:
 
     Any task with captions may be named (every one has a scripted expert; tests check it).
     """
-    return TASKS if tasks is None else tuple(_names("task", tasks, TASK_SETS, CAPTIONS))
+    return TASKS if tasks is None else tuple(_names("task", tasks, TASK_SETS, {*CAPTIONS, *GROUNDED_TASKS}))
 
 
 def resolve_cameras(cameras=None) -> dict[str, int]:
@@ -121,14 +135,32 @@ def resolve_cameras(cameras=None) -> dict[str, int]:
 def plan_clips(clips: int, tasks=None, cameras=None) -> list[tuple[str, str]]:
     """(task, camera) of clips 0..clips-1: tasks round-robin, cameras rotating so each task gets each camera.
 
-    Clip i is task i mod T with camera (i mod T + i // T) mod C: each round of T clips covers every task
-    and shifts every task to the next camera, so it is seen from every camera about equally often
-    (7/7/6 of 20 at the default 240). Where C divides T (3 and the sample set's 12) this equals
-    (i + i // T) mod C, the plan of earlier runs, which elsewhere can pin a task to one camera.
+    Within one scene family, its clip j is task j mod T with camera (j mod T + j // T) mod C: each round
+    of T clips covers every task and shifts every task to the next camera, so it is seen from every
+    camera about equally often (7/7/6 of 20 at the default 240). Where C divides T (3 and the sample
+    set's 12) this equals (j + j // T) mod C, the plan of earlier runs, which elsewhere can pin a task
+    to one camera. With F families named, clip i is clip i // F of family i mod F (families in the
+    order their first task is named); one family is the plan of earlier runs.
     """
     tasks, cams = resolve_tasks(tasks), list(resolve_cameras(cameras))
-    n = len(tasks)
-    return [(tasks[i % n], cams[(i % n + i // n) % len(cams)]) for i in range(clips)]
+    groups: dict[str, list[str]] = {}
+    for t in tasks:
+        groups.setdefault(family(t), []).append(t)
+    unused = [c for c in cams if family(c) not in groups]
+    if unused:
+        raise ValueError(f"camera {unused[0]!r} films no named task (it is a {family(unused[0])} camera)")
+    plans = []
+    for fam, ts in groups.items():
+        cs = [c for c in cams if family(c) == fam]
+        if not cs:
+            raise ValueError(f"task {ts[0]!r} has no camera of its scene family ({fam}) among the cameras named")
+        plans.append((ts, cs))
+    out = []
+    for i in range(clips):
+        ts, cs = plans[i % len(plans)]
+        j, n = i // len(plans), len(ts)
+        out.append((ts[j % n], cs[(j % n + j // n) % len(cs)]))
+    return out
 
 
 def draw_ids(clips: int, seed: int) -> list[str]:
@@ -166,6 +198,6 @@ def coverage(clips: int, tasks=None, cameras=None) -> dict[str, Counter]:
     return {"tasks": Counter(t for t, _ in plan), "cameras": Counter(c for _, c in plan)}
 
 
-assert all(set(s) <= set(CAPTIONS) for s in TASK_SETS.values()), "every task needs captions"
+assert all(set(s) <= {*CAPTIONS, *GROUNDED_TASKS} for s in TASK_SETS.values()), "every task needs captions"
 assert all(set(s) <= set(CAMERA_WIDTHS) for s in CAMERA_SETS.values())
 assert set(ORBIT_CAMERAS) <= set(CAMERA_WIDTHS), "every orbit camera needs a width"
