@@ -14,12 +14,38 @@ from experiments.claims.catalog import CLAIMS, Results
 from experiments.claims.report import judge
 
 
+def _v(low, high, paper, sensitive=None):
+    return effects.verdict({"ci95": [low, high]}, paper, sensitive)[0]
+
+
 def test_verdict_follows_the_written_rule():
-    assert effects.verdict({"ci95": [0.01, 0.3]}, 0.2) == "reproduced"
-    assert effects.verdict({"ci95": [-0.3, -0.01]}, 0.2) == "not reproduced"
-    assert effects.verdict({"ci95": [-0.05, 0.1]}, 0.2) == "not reproduced"      # rules out the paper's 0.2
-    assert effects.verdict({"ci95": [-0.05, 0.25]}, 0.2) == "inconclusive"
-    assert effects.verdict({"ci95": [None, None]}, 0.2) == "inconclusive"
+    assert _v(0.01, 0.3, 0.3) == "reproduced"
+    assert _v(-0.3, -0.01, 0.3) == "not reproduced"
+    assert _v(-0.05, 0.1, 0.2) == "not reproduced"                 # rules out the paper's 0.2 (MDD 0.11)
+    assert _v(-0.05, 0.25, 0.22) == "inconclusive"                 # MDD 0.21: could have seen 0.22
+    assert _v(None, None, 0.2) == "inconclusive"
+    # power gates: an interval of half-width h has MDD 2.8 h / 1.96 = 1.43 h
+    assert effects.detectable({"ci95": [-0.1, 0.1]}) == pytest.approx(0.1429, abs=1e-3)
+    assert _v(-0.1, 0.1, 0.14) == "untestable" and _v(-0.1, 0.1, 0.15) == "not reproduced"
+    assert _v(0.01, 0.6, 0.2) == "reproduced"                      # blunt, yet it saw a gain
+    assert _v(-0.6, -0.01, 0.2) == "not reproduced"                # blunt, yet it saw the opposite
+    assert _v(0.05, 0.1, 0.2, sensitive=False) == "untestable"     # the task's gate failed
+    assert _v(0.05, 0.1, 0.2, sensitive=True) == "reproduced"
+    verdict, reason = effects.verdict({"ci95": [-0.4, 0.4]}, 0.1)
+    assert verdict == "untestable" and "MDD 0.5718 > the paper's effect 0.1" in reason
+
+
+def test_gate_reads_the_metric_s_own_or_the_probe_s_or_the_task_s(tmp_path):
+    cal = tmp_path / "metrics.json"
+    cal.write_text(json.dumps({"checks": {"sensitive": True, "metric": "top1_pct", "gate": {
+        "top1_pct": {"sensitive": True}, "probe_top1_pct": {"sensitive": False}}},
+        "detectable": {"difference": 0.05}, "detectable_by_metric": {"probe_top1_pct": {"difference": 0.04}}}))
+    assert effects.gate(cal, "top1_pct")["sensitive"] is True
+    few = effects.gate(cal, "probe_top1_pct_1of16")
+    assert few["sensitive"] is False and few["metric"] == "probe_top1_pct" and few["calibration_mdd"] == 0.04
+    assert effects.gate(cal, "shift_top1_pct")["sensitive"] is True          # no gate of its own: the task's
+    with pytest.raises(FileNotFoundError, match="calibrate"):
+        effects.gate(tmp_path / "none.json", "acc")
 
 
 def _curve(values):
@@ -62,7 +88,10 @@ def _counts_row(rate, seeds=5, groups=60, seed=0):
     rng = np.random.default_rng(seed)
     den = np.full((seeds, groups), 20)
     return {"metrics": {}, "details": {}, "items": {"groups": list(range(groups)), "metrics": {
-        m: {"num": rng.binomial(den, rate).tolist(), "den": den.tolist()} for m in ("top1_pct", "acc25")}}}
+        m: {"num": rng.binomial(den, rate).tolist(), "den": den.tolist()} for m in METRICS}}}
+
+
+METRICS = ("top1_pct", "acc", "probe_top1_pct_1of16", "probe_shift_top1_pct")
 
 
 def _values_row(mean, seeds=3, groups=10, seed=0):
@@ -80,7 +109,18 @@ def test_difference_is_paired_and_refuses_different_test_sets():
 
 
 class Synthetic(Results):
-    """Results where language-driven models are better everywhere, except R-M3AE's curve."""
+    """Results where language-driven models are better everywhere, except R-M3AE's curve, and every
+    trained model beats its own initialisation and the baselines."""
+
+    def gate(self, task, metric):
+        return {"calibration": "synthetic", "metric": metric, "sensitive": True, "calibration_mdd": 0.05}
+
+    def val_batches(self, model, term="recon"):
+        rng = np.random.default_rng(len(model))
+        return 0.5 + 0.05 * rng.random(16) + (0.1 if model == "v-cond-shuffled" else 0.0)
+
+    def baseline(self, task, name):
+        return _counts_row(0.3, groups=400, seed=zlib.crc32(name.encode()) % 100)
 
     def curve(self, model, column):
         t = np.linspace(0, 1, 128)
@@ -91,7 +131,9 @@ class Synthetic(Results):
 
     def row(self, task, name, weights="export"):
         if task in ("grasp", "refer"):
-            return _counts_row(0.7 if name == "v-cond" else 0.3, seed=zlib.crc32(name.encode()) % 100)
+            rate = 0.7 if name in ("v-cond", "r-mvp") and weights == "export" else 0.3
+            rate = 0.45 if name == "r-mvp" and weights == "export" else rate
+            return _counts_row(rate, seeds=5, groups=400, seed=zlib.crc32((name + weights).encode()) % 100)
         better = {"v-dual": 0.8, "v-gen": 0.8, "v-cond": 0.5, "r-mvp": 0.8, "r-mvp-mean": 0.5,
                   "r-mvp-cls": 0.2, "v-cond-mean": 0.2, "oracle": 0.9, "random": 0.1}
         return _values_row(better[name], seed=len(name))
@@ -102,12 +144,18 @@ class Synthetic(Results):
 
 def test_every_claim_is_measured_with_the_schema_and_a_verdict_that_matches_its_interval():
     out = judge(Synthetic())
-    assert len(out) == len(CLAIMS) >= 7 and len({c["id"] for c in out}) == len(out)
+    assert len(out) == len(CLAIMS) >= 20 and len({c["id"] for c in out}) == len(out)
+    assert {"captions-are-used", "grounded-v-cond-over-init-refer"} <= {c["id"] for c in out if c["kind"] == "control"}
     for c in out:
-        assert set(c) >= {"id", "claim", "paper_source", "measure", "effect", "verdict"}
+        assert set(c) >= {"id", "kind", "claim", "paper_source", "measure", "effect", "verdict", "reason", "gate", "mdd"}
         assert set(c["effect"]) == {"mean", "ci95", "n"} and c["effect"]["n"] > 0
-        assert c["verdict"] == effects.verdict(c["effect"], c["paper_effect"])
-        assert c["verdict"] == "reproduced", c           # the synthetic results favour every claim
+        assert (c["gate"] is not None) == (c["task"] in ("grasp", "refer"))
+        assert c["mdd"] == effects.detectable(c["effect"])
+        assert (c["verdict"], c["reason"]) == effects.verdict(c["effect"], c["paper_effect"],
+                                                              c["gate"] and c["gate"]["sensitive"])
+        # the synthetic results favour every claim: each is reproduced where the instrument could see it
+        assert c["verdict"] == "reproduced" or (c["verdict"] == "untestable" and c["mdd"] > c["paper_effect"]), c
+    assert sum(c["verdict"] == "reproduced" for c in out) >= 15
     json.dumps(out, allow_nan=False)
 
 
@@ -124,27 +172,38 @@ def _with_metrics(row, metrics):
 def _results_tree(tmp_path):
     """runs/, res/ and base/ of a synthetic claims run: every model's init evaluated, and
     probe-short's init the same bytes as v-cond's."""
+    from safetensors.numpy import save_file
+
     from experiments.claims.report import CONTROL, IMITATE, MODELS, PROBES
-    runs, res, base = tmp_path / "runs", tmp_path / "res", tmp_path / "base"
+    runs, res, base, cal = tmp_path / "runs", tmp_path / "res", tmp_path / "base", tmp_path / "cal"
     synth = Synthetic()
     for m in {*MODELS, *PROBES}:
         (runs / m / "csv").mkdir(parents=True)
-        (runs / m / "init").mkdir()
-        (runs / m / "init" / "model.safetensors").write_bytes(b"v-cond" if m == "probe-short" else m.encode())
+        for w_, scale in (("init", 1.0), ("export", 1.1)):
+            (runs / m / w_).mkdir()
+            seed = zlib.crc32(("v-cond" if m == "probe-short" else m).encode())
+            weights = np.random.default_rng(seed).standard_normal((4, 4)).astype(np.float32) * scale
+            save_file({"w": weights}, str(runs / m / w_ / "model.safetensors"))
         with open(runs / m / "csv" / "metrics.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["epoch", "step", "train/recon_step", "train/lm_step", "train/mlm_step"])
             for s, v in zip(*synth.curve(m, "train/recon_step")):
                 w.writerow([0, s, v, v, synth.curve(m, "train/mlm_step")[1][s // 10 - 1]])
-        (runs / m / "metrics.json").write_text(json.dumps({"steps": 1280, "val/recon": 0.5}))
-        for task, metric in (("grasp", "top1_pct"), ("refer", "acc25")):
+        (runs / m / "metrics.json").write_text(json.dumps({"steps": 1280, "val/recon": 0.5,
+                                                           "val_batches/recon": synth.val_batches(m).tolist()}))
+        for task, metric in (("grasp", "top1_pct"), ("refer", "acc")):
             for w_ in ("export", "init"):
-                _write_row(res / task / w_ / m, _with_metrics(synth.row(task, m), [metric]))
-    for task, metric, names in (("grasp", "top1_pct", ["oracle", "random", "prior", "chance"]),
-                                ("refer", "acc25", ["oracle", "random", "mean-box", "random-object", "newest-object"]),
+                _write_row(res / task / w_ / m, _with_metrics(synth.row(task, m, w_), [metric]))
+    for task, metric, names in (("grasp", "top1_pct", ["oracle", "random", "pixels", "prior", "chance"]),
+                                ("refer", "acc", ["oracle", "random", "pixels", "random-object", "newest-object"]),
                                 ("imitate", "credit", ["oracle", "random"])):
         for b in names:
-            _write_row(base / task / b, _with_metrics(_counts_row(0.5) if task != "imitate" else _values_row(0.5), [metric]))
+            row = _counts_row(0.5, groups=400) if task != "imitate" else _values_row(0.5)
+            _write_row(base / task / b, _with_metrics(row, [metric]))
+    for task, gates in (("grasp", ("top1_pct", "probe_top1_pct")), ("refer", ("acc",))):
+        (cal / task).mkdir(parents=True)
+        (cal / task / "metrics.json").write_text(json.dumps({"checks": {"sensitive": True, "metric": gates[0], "gate": {
+            g: {"sensitive": True} for g in gates}}, "detectable": {"difference": 0.05}}))
     for name in (*CONTROL, "oracle", "random"):
         _write_row(res / "control" / name, _with_metrics(synth.row("control", name), ["success"]))
     for name in IMITATE:
@@ -155,7 +214,17 @@ def _results_tree(tmp_path):
                                                              for n, r in scorers.items()}))
     (res / "intent" / "details.json").write_text(json.dumps({"models": {n: {} for n in scorers}}))
     (res / "intent" / "items.json").write_text(json.dumps({n: r["items"] for n, r in scorers.items()}))
-    return Results(runs, res, base)
+    clips, refer = tmp_path / "clips", tmp_path / "refer"
+    clips.mkdir()
+    refer.mkdir()
+    listing = [{"id": "1", "label": "Pushing the small red box to the left of the blue ball",
+                "template": "Pushing [something] to the left of [something]"},
+               {"id": "2", "label": "Opening a drawer", "template": "Opening [something]"}]
+    for split in ("train", "validation"):
+        (clips / f"something-something-v2-{split}.json").write_text(json.dumps(listing))
+    for split in ("train", "val", "test"):
+        (refer / f"{split}_expressions.json").write_text(json.dumps({"0": {"sentence": "the red box left of the ball"}}))
+    return Results(runs, res, base, cal, clips, refer)
 
 
 def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
@@ -165,7 +234,11 @@ def test_build_writes_claims_report_and_figures_from_a_results_tree(tmp_path):
     assert json.loads((out / "claims.json").read_text()) == claims
     text = (out / "report.md").read_text()
     assert "header line" in text and all(f"`{c['id']}`" in text for c in claims)
-    assert "low > 0" in text and "high < E" in text                      # the verdict rule is written out
+    assert "low > 0" in text and "high < E" in text and "MDD > E" in text   # the verdict rule is written out
+    assert "use **6 of the 6 words** of the refer proxy's expressions" in text
+    assert "Train and validation clips: 2 Meta-World (1 distinct captions) and 2 grounded" in text
+    assert "- v-cond: training reconstruction fell from" in text and "their initial norm" in text
+    assert "`grounded-v-cond-over-init-refer`: 0.5" not in text          # the effect, not a row mean
     against = text.split("## Did training beat the frozen random network?")[1]
     assert against.lstrip().startswith("**0 of 4 trained intervals")     # every synthetic row is 0.5 [0.4, 0.6]
     assert "- probe-wide (1280 steps, val recon 0.5000): grasp " in against
@@ -185,6 +258,7 @@ def test_report_reads_only_the_listed_initialisations_and_reuses_a_checked_share
     params = tmp_path / "params.yaml"
     params.write_text("claims_eval:\n  init: [v-cond, r-mvp]\n")
     argv = ["--runs", str(results.runs), "--results", str(results.results), "--baselines", str(results.baselines),
+            "--calibrations", str(results.calibrations), "--clips", str(results.clips), "--refer", str(results.refer),
             "--out", str(out), "--params", str(params)]
     assert main(argv) == 0
     text = (out / "report.md").read_text()
@@ -207,6 +281,7 @@ def test_a_run_of_grasp_and_refer_alone_judges_only_their_claims_and_names_the_r
     for p in PROBES[::2]:                                  # the probe runs (v-cond is a model too)
         shutil.rmtree(results.runs / p)
     common = ["--runs", str(results.runs), "--results", str(results.results), "--baselines", str(results.baselines),
+              "--calibrations", str(results.calibrations), "--clips", str(results.clips), "--refer", str(results.refer),
               "--out", str(out), "--probes", "--batch", "128"]
     assert main([*common, "--tasks", "grasp", "refer"]) == 0
     ids = [c["id"] for c in json.loads((out / "claims.json").read_text())]

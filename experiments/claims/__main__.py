@@ -1,4 +1,5 @@
 """python -m experiments.claims [--runs runs/claims] [--results results/claims/eval] [--baselines results/eval]
+[--calibrations results/calibration] [--clips data/claims/clips] [--refer data/eval/refer]
 [--out results/claims] [--header TEXT] [--params FILE | --init MODEL ...] [--tasks TASK ...]
 [--probes [RUN ...]] [--batch N]: the claims experiment's verdicts, report and figures."""
 from __future__ import annotations
@@ -22,11 +23,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="the claims models' evaluation results (default %(default)s)")
     ap.add_argument("--baselines", type=Path, default=Results.baselines,
                     help="the root pipeline's evaluation results, for the baselines (default %(default)s)")
+    ap.add_argument("--calibrations", type=Path, default=Results.calibrations,
+                    help="the root pipeline's `eval calibrate` results, for each task's gate (default %(default)s)")
+    ap.add_argument("--clips", type=Path, default=Results.clips,
+                    help="the pretraining set's Sth-Sth listings, for what its captions say (default %(default)s)")
+    ap.add_argument("--refer", type=Path, default=Results.refer,
+                    help="the refer proxy, for its expressions' words (default %(default)s)")
     ap.add_argument("--out", type=Path, default=Path("results/claims"),
                     help="where to write claims.json, report.md and figures/ (default %(default)s)")
     ap.add_argument("--header", default="", help="text under the title (the command and commit that made it)")
     ap.add_argument("--init", nargs="*", default=list(MODELS), metavar="MODEL",
-                    help="the models whose own random initialisation was evaluated (default: all seven)")
+                    help="the models whose own random initialisation was evaluated (default: all eight)")
     ap.add_argument("--params", type=Path, help="read --init from this file's claims_eval.init (the experiment's params)")
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), metavar="TASK",
                     help="the evaluations that ran; claims on the others are left out (default: all five)")
@@ -36,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         init = a.init if a.params is None else yaml.safe_load(a.params.read_text())["claims_eval"]["init"]
-        claims = build(Results(a.runs, a.results, a.baselines), a.out, a.header, tuple(init), tuple(a.tasks),
+        claims = build(Results(a.runs, a.results, a.baselines, a.calibrations, a.clips, a.refer), a.out, a.header, tuple(init), tuple(a.tasks),
                        tuple(a.probes), a.batch)
     except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError, yaml.YAMLError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -17,9 +17,21 @@ class Results:
     runs: Path = Path("runs/claims")
     results: Path = Path("results/claims/eval")
     baselines: Path = Path("results/eval")
+    calibrations: Path = Path("results/calibration")
+    clips: Path = Path("data/claims/clips")          # the pretraining set, for what its captions say
+    refer: Path = Path("data/eval/refer")            # the refer proxy, for its expressions' words
 
     def curve(self, model: str, column: str) -> tuple:
         return curves.read_curve(self.runs / model / "csv" / "metrics.csv", column)
+
+    def val_batches(self, model: str, term: str = "recon"):
+        return curves.val_batches(self.runs / model / "metrics.json", term)
+
+    def baseline(self, task: str, name: str) -> dict:
+        return effects.read_row(self.baselines / task / name)
+
+    def gate(self, task: str, metric: str) -> dict:
+        return effects.gate(self.calibrations / task / "metrics.json", metric)
 
     def row(self, task: str, name: str, weights: str = "export") -> dict:
         folder = self.results / task / weights / name if task in ("grasp", "refer") else self.results / task / name
@@ -37,20 +49,33 @@ class Claim:
     measure: str
     paper_effect: float
     effect: Callable[[Results], dict]
+    kind: str = "paper"                 # "paper": a claim of the paper; "control": a check of the instrument
 
     @property
     def task(self) -> str:
         """What it reads: "pretrain" (the loss curves) or an evaluation task."""
         return getattr(self.effect, "task", "pretrain")
 
+    @property
+    def metric(self) -> str | None:
+        """The evaluation metric it reads, whose sensitivity gate applies (None: no gated task)."""
+        return getattr(self.effect, "metric", None)
 
-def _on(task: str, effect: Callable[[Results], dict]) -> Callable[[Results], dict]:
-    effect.task = task                  # the evaluation it reads (Claim.task)
+
+def _on(task: str, effect: Callable[[Results], dict], metric: str | None = None) -> Callable[[Results], dict]:
+    effect.task, effect.metric = task, metric       # the evaluation it reads (Claim.task, Claim.metric)
     return effect
 
 
-def _task(task: str, metric: str, a: str, b: str) -> Callable[[Results], dict]:
-    return _on(task, lambda r: effects.difference(r.row(task, a), r.row(task, b), metric))
+def _task(task: str, metric: str, a: str, b: str, b_weights: str = "export") -> Callable[[Results], dict]:
+    """`a` minus `b` (a claims row, or `b_weights` "init": its own initialisation, "baseline": the root's)."""
+    def effect(r: Results) -> dict:
+        other = r.baseline(task, b) if b_weights == "baseline" else r.row(task, b, b_weights)
+        return effects.difference(r.row(task, a), other, metric)
+    return _on(task, effect, metric if task in GATED else None)
+
+
+GATED = ("grasp", "refer")              # tasks with an `eval calibrate` gate (results/calibration/<task>)
 
 
 def _intent(a: str, b: str) -> Callable[[Results], dict]:
@@ -60,8 +85,12 @@ def _intent(a: str, b: str) -> Callable[[Results], dict]:
 _SEEDS = "means over head seeds: 2 in the CPU run, 3 in claims-gpu"
 _GRASP = ("grasp `top1_pct` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the 400 test images); "
           "paper: Top-1 % {pa} vs {pb}")
-_REFER = ("refer `acc25` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "
-          "paper: total {pa} vs {pb}")
+_REFER = ("refer by selection, `acc` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "
+          "paper (box accuracy, another protocol: its effect is the size of interest): total {pa} vs {pb}")
+_FEW = ("grasp {split}, {a} minus its own initialisation (the seedless ridge probe on frozen patch tokens, "
+        "`{metric}`; paired bootstrap over the test images); smallest effect of interest 0.05")
+_SELECT = ("refer by selection, `acc` of {a} minus {b} (" + _SEEDS + "; paired bootstrap over the test images); "
+           "V-Cond pretrained with grounded captions (`grounded` clips); smallest effect of interest 0.05")
 _CONTROL = ("control `success` of {a} minus {b} (policy seeds x held-out episodes as `claims_eval.control_args`; "
             "paired by seed, whose held-out episodes both share; Student-t over seeds); "
             "paper (Franka Kitchen, n = 10 demos, l.923-927): {pa} vs {pb} %")
@@ -87,13 +116,13 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("v-cond-over-r-mvp-grasp", "V-Cond >= R-MVP on grasp affordance.", "paper l.304-306, l.355",
           _GRASP.format(a="V-Cond", b="R-MVP", pa=80.71, pb=61.47), 0.1924, _task("grasp", "top1_pct", "v-cond", "r-mvp")),
     Claim("v-cond-over-r-mvp-refer", "V-Cond >= R-MVP on referring expressions.", "paper l.331-333, l.380",
-          _REFER.format(a="V-Cond", b="R-MVP", pa=89.38, pb=49.58), 0.398, _task("refer", "acc25", "v-cond", "r-mvp")),
+          _REFER.format(a="V-Cond", b="R-MVP", pa=89.38, pb=49.58), 0.398, _task("refer", "acc", "v-cond", "r-mvp")),
     Claim("v-cond-over-r-r3m-grasp", "Language-driven V-Cond >= R-R3M on grasp (R3M's weakness on spatial tasks).",
           "paper l.304-306, l.355", _GRASP.format(a="V-Cond", b="R-R3M (ViT)", pa=80.71, pb=40.55), 0.4016,
           _task("grasp", "top1_pct", "v-cond", "r-r3m-vit")),
     Claim("v-cond-over-r-r3m-refer", "Language-driven V-Cond >= R-R3M on referring expressions.",
           "paper l.331-333, l.380", _REFER.format(a="V-Cond", b="R-R3M (ViT)", pa=89.38, pb=63.30), 0.2608,
-          _task("refer", "acc25", "v-cond", "r-r3m-vit")),
+          _task("refer", "acc", "v-cond", "r-r3m-vit")),
     Claim("v-dual-over-v-cond-control", "V-Dual >= V-Cond on single-task control (the value of two frames).",
           "paper l.130, l.926-927", _CONTROL.format(a="V-Dual", b="V-Cond", pa=33.07, pb=27.33), 0.0574,
           _task("control", "success", "v-dual", "v-cond")),
@@ -116,4 +145,31 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("map-over-mean-v-cond", "MAP pooling >= mean pooling on control (V-Cond).", "paper l.916, l.926",
           _CONTROL.format(a="V-Cond with MAP", b="V-Cond with mean pooling", pa=27.33, pb=19.07), 0.0826,
           _task("control", "success", "v-cond", "v-cond-mean")),
+    # --- controls: does language reach the model, and can the yardstick see pretraining at all? ---
+    Claim("captions-are-used",
+          "V-Cond's validation reconstruction is lower with each clip's own caption than with another clip's "
+          "(the caption-shuffle control of `language-lowers-reconstruction`).",
+          "paper l.811 (the premise of language-conditioned reconstruction)",
+          "(shuffled - true) / shuffled validation reconstruction loss, V-Cond trained with every clip reading "
+          "another clip's caption (`v-cond-shuffled`: same steps, masks and seed) against V-Cond, per validation "
+          "batch (same batches and masks; t-interval over batches); smallest effect of interest 1 %",
+          0.01, lambda r: curves.relative_batch_gap(r.val_batches("v-cond"), r.val_batches("v-cond-shuffled")),
+          kind="control"),
+    Claim("grounded-v-cond-over-init-refer", "Positive control: pretrained V-Cond beats its own initialisation "
+          "on refer by selection.", "the premise of paper l.331-333", _SELECT.format(a="V-Cond", b="its own init"),
+          0.05, _task("refer", "acc", "v-cond", "v-cond", "init"), kind="control"),
+    Claim("grounded-v-cond-over-nolang-refer", "Positive control: V-Cond beats the no-language model on refer "
+          "by selection.", "paper l.331-333, l.811", _SELECT.format(a="V-Cond", b="the no-language model"),
+          0.05, _task("refer", "acc", "v-cond", "v-cond-nolang"), kind="control"),
+    Claim("grounded-v-cond-over-pixels-refer", "Positive control: V-Cond beats the raw-pixel floor on refer "
+          "by selection.", "the premise of paper l.331-333",
+          _SELECT.format(a="V-Cond", b="the raw-pixel floor (the root pipeline's `pixels` row)"),
+          0.05, _task("refer", "acc", "v-cond", "pixels", "baseline"), kind="control"),
+    *(Claim(f"{m}-over-init-grasp-{tag}", f"Positive control: pretrained {label} beats its own initialisation on "
+            f"grasp {split}.", "the premise of paper l.304-306",
+            _FEW.format(split=split, a=label, metric=metric), 0.05, _task("grasp", metric, m, m, "init"), kind="control")
+      for m, label in (("v-cond", "V-Cond"), ("r-mvp", "R-MVP"))
+      for tag, split, metric in (("few", "with 1/16 of the training images", "probe_top1_pct_1of16"),
+                                 ("shift", "under shift (a camera pose and looks no training image has)",
+                                  "probe_shift_top1_pct"))),
 )

@@ -46,6 +46,26 @@ def relative_gap(a: tuple, b: tuple, start: float = 0.5) -> dict:
     return {"mean": round(float(gap.mean()), 4), "ci95": [low, high], "n": int(len(gap))}
 
 
+def val_batches(path: Path, term: str = "recon") -> np.ndarray:
+    """The last validation's per-batch losses a run wrote to its metrics.json (train/module.py)."""
+    import json
+    d = json.loads(Path(path).read_text())
+    key = f"val_batches/{term}"
+    if key not in d:
+        raise KeyError(f"{path} has no {key!r}: a run made before per-batch validation losses; train it again")
+    return np.asarray(d[key], dtype=np.float64)
+
+
+def relative_batch_gap(a: np.ndarray, b: np.ndarray) -> dict:
+    """(b - a) / b over validation batches that both runs read with the same masks: how much lower a's
+    validation loss is than b's, relative to b. Student-t interval over batches; n = batches."""
+    if len(a) != len(b) or not len(a):
+        raise ValueError(f"the runs validated on {len(a)} and {len(b)} batches: not the same validation")
+    gap = (b - a) / b
+    low, high = stats.t_interval(gap.tolist())
+    return {"mean": round(float(gap.mean()), 4), "ci95": [low, high], "n": int(len(gap))}
+
+
 def _windows(steps: np.ndarray, values: np.ndarray) -> list[np.ndarray]:
     """Logged values in the first 10 %, the middle 10 % (45-55 %) and the last 10 % of training."""
     t = steps / steps.max()

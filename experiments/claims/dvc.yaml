@@ -142,19 +142,24 @@ stages:                  # --- data: the root's data stages on more clips, tasks
       --out results/claims --params experiments/claims/params.yaml --header "Made by \`dvc repro experiments/claims/dvc.yaml\` at commit
       $(git rev-parse --short HEAD 2>/dev/null || echo unknown) (the README's Claims section says how long it took)"
     deps: [runs/claims/v-cond/metrics.json, runs/claims/v-cond/csv/metrics.csv, runs/claims/v-cond-nolang/metrics.json,
-      runs/claims/v-cond-nolang/csv/metrics.csv, runs/claims/v-dual/metrics.json, runs/claims/v-dual/csv/metrics.csv,
+      runs/claims/v-cond-nolang/csv/metrics.csv, runs/claims/v-cond-shuffled/metrics.json,
+      runs/claims/v-cond-shuffled/csv/metrics.csv, runs/claims/v-cond-shuffled/export, runs/claims/v-cond-shuffled/init,
+      runs/claims/v-dual/metrics.json, runs/claims/v-dual/csv/metrics.csv,
       runs/claims/v-gen/metrics.json, runs/claims/v-gen/csv/metrics.csv, runs/claims/r-mvp/metrics.json,
       runs/claims/r-mvp/csv/metrics.csv, runs/claims/r-r3m-vit/metrics.json, runs/claims/r-r3m-vit/csv/metrics.csv,
       runs/claims/r-m3ae/metrics.json, runs/claims/r-m3ae/csv/metrics.csv, runs/claims/probe-short/metrics.json,
       runs/claims/probe-short/csv/metrics.csv, runs/claims/probe-wide/metrics.json, runs/claims/probe-wide/csv/metrics.csv,
       runs/claims/probe-short/init, runs/claims/v-cond/init,   # the report checks probe-short's init is v-cond's
-      results/claims/eval, results/eval/grasp/oracle, results/eval/grasp/random, results/eval/grasp/prior,
-      results/eval/grasp/chance, results/eval/refer/oracle, results/eval/refer/random, results/eval/refer/mean-box,
+      runs/claims/v-cond/export, runs/claims/r-mvp/export, runs/claims/r-mvp/init,   # ... and how far training moved them
+      data/claims/clips, data/eval/refer,   # what the pretraining captions say of the refer proxy's words
+      results/calibration/grasp/metrics.json, results/calibration/refer/metrics.json,   # each task's gate
+      results/claims/eval, results/eval/grasp/oracle, results/eval/grasp/random, results/eval/grasp/pixels, results/eval/grasp/prior,
+      results/eval/grasp/chance, results/eval/refer/oracle, results/eval/refer/random, results/eval/refer/pixels,
       results/eval/refer/random-object, results/eval/refer/newest-object, results/eval/imitate/oracle,
       results/eval/imitate/random, experiments/claims/__init__.py, experiments/claims/__main__.py, eval/report.py,
       experiments/claims/catalog.py, experiments/claims/curves.py, experiments/claims/effects.py, eval/stats.py,
       experiments/claims/report.py, experiments/__init__.py, eval/__init__.py, eval/command.py, eval/images.py,
-      pipeline/__init__.py, pipeline/io.py]
+      pipeline/__init__.py, pipeline/io.py, pipeline/sample/grounded.py]
     params: [experiments/claims/params.yaml: [claims_eval.init]]
     outs: [results/claims/claims.json: {cache: false}, results/claims/report.md: {cache: false},
       results/claims/figures: {cache: false}]

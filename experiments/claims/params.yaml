@@ -5,10 +5,10 @@
 # params.yaml's (dvc.yaml `vars`).
 sample:                     # more clips, tasks and cameras than the default sample, none of them evaluated
   out: data/claims/clips
-  clips: 1280               # 32 tasks x 5 cameras x 8
+  clips: 1280               # half Meta-World (32 tasks x 5 cameras x 4), half grounded tabletop (10 motions x 3 cameras)
   seed: 1
-  tasks: claims             # pipeline/sample/plan.py CLAIMS_TASKS
-  cameras: claims
+  tasks: claims,grounded    # pipeline/sample/plan.py CLAIMS_TASKS, GROUNDED_TASKS (captions that say what the frames show)
+  cameras: claims,grounded
 
 index:
   epochs: 20                # R-R3M reads 20 (one quintet a clip an epoch), pair models 5, single-frame models 4
@@ -17,7 +17,8 @@ index:
   val_clips: 1000
 
 pretrain:                   # train/configs/claims/<model>.yaml: one size, one resolution, 1280 steps x 16
-  models: [v-cond, v-cond-nolang, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
+  models: [v-cond, v-cond-nolang, v-cond-shuffled, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]   # v-cond-shuffled: the
+                            # caption-shuffle control (every clip reads another clip's caption)
 
 probe:                      # the scaling probe beside the main v-cond run: train/configs/claims/<name>.yaml
   - {name: probe-short, resolution: 224}

@@ -3,6 +3,7 @@ scaling probe) and figures/ (loss curves, evaluation bars with intervals, intent
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -13,17 +14,16 @@ from pipeline.io import atomic_output, write_json
 from . import curves, effects
 from .catalog import CLAIMS, Results
 
-MODELS = ("v-cond", "v-cond-nolang", "v-dual", "v-gen", "r-mvp", "r-r3m-vit", "r-m3ae")
+MODELS = ("v-cond", "v-cond-nolang", "v-cond-shuffled", "v-dual", "v-gen", "r-mvp", "r-r3m-vit", "r-m3ae")
 PROBES = ("probe-short", "v-cond", "probe-wide")
 PAIR = ("v-cond", "r-mvp")              # the paper's core comparison (paper l.304-306): judged against the random network
 SAME_INIT = {"probe-short": "v-cond"}   # same seed and shape: one initialisation, evaluated once
 CONTROL = ("v-cond", "v-cond-mean", "v-dual", "v-gen", "r-mvp", "r-mvp-mean", "r-mvp-cls")
 IMITATE = ("v-cond", "v-dual", "v-gen")
-BASELINES = {**eval_report.BASELINES,   # the root rows this experiment depends on (its dvc.yaml), not the root's newer ones
-             "grasp": ["oracle", "random", "prior", "chance"],
-             "refer": ["oracle", "random", "mean-box", "random-object", "newest-object"]}
-HEADLINE = {**{task: eval_report.TASKS[task][0] for task in eval_report.TASKS},
-            "refer": eval_report.PAPER_PROTOCOL["refer"][0]}   # the claims run regresses boxes (it predates refer by selection)
+BASELINES = {**eval_report.BASELINES,   # the root rows this experiment depends on (its dvc.yaml)
+             "grasp": ["oracle", "random", "pixels", "prior", "chance"],
+             "refer": ["oracle", "random", "pixels", "random-object", "newest-object"]}
+HEADLINE = {task: eval_report.TASKS[task][0] for task in eval_report.TASKS}   # refer: `acc`, by selection
 TASKS = ("grasp", "refer", "control", "imitate", "intent")
 
 
@@ -34,11 +34,75 @@ def judge(results: Results, tasks: tuple[str, ...] = TASKS) -> list[dict]:
         if c.task != "pretrain" and c.task not in tasks:
             continue
         effect = c.effect(results)
-        out.append({"id": c.id, "claim": c.claim, "paper_source": c.paper_source, "measure": c.measure,
+        gate = results.gate(c.task, c.metric) if c.metric else None
+        verdict, reason = effects.verdict(effect, c.paper_effect, gate["sensitive"] if gate else None)
+        out.append({"id": c.id, "kind": c.kind, "claim": c.claim, "paper_source": c.paper_source,
+                    "measure": c.measure, "task": c.task, "metric": c.metric,
                     "effect": {k: effect[k] for k in ("mean", "ci95", "n")}, "paper_effect": c.paper_effect,
-                    "verdict": effects.verdict(effect, c.paper_effect),
+                    "gate": gate, "mdd": effects.detectable(effect), "verdict": verdict, "reason": reason,
                     **({"parts": effect["parts"]} if "parts" in effect else {})})
     return out
+
+
+def claims_table(claims: list[dict]) -> list[str]:
+    """The verdict table of `claims` (claims.json entries); the README's Claims table is this one."""
+    lines = ["| claim | effect (mean [95 % interval], n) | paper | gate | MDD | verdict |", "|---|---|---|---|---|---|"]
+    for c in claims:
+        e, g, mdd = c["effect"], c.get("gate"), c.get("mdd")
+        gate = "–" if not g else ("sensitive" if g["sensitive"] else "**blind**")
+        lines.append(f"| `{c['id']}` | {_cell(e)} (n = {e['n']}) | {c['paper_effect']:g} | {gate} | "
+                     f"{'–' if mdd is None else f'{mdd:g}'} | **{c['verdict']}** |")
+    return lines
+
+
+WORD = re.compile(r"[a-z]+")
+
+
+def caption_stats(clips: Path, refer: Path) -> dict:
+    """What the pretraining captions say: clips and distinct captions per scene family, and how many of
+    the refer proxy's expression words they use (the words a grounded caption can teach)."""
+    from pipeline.sample.grounded import MOTIONS
+    grounded = {t for ts in MOTIONS.values() for t in ts}
+    captions = {"grounded": [], "metaworld": []}
+    for split in ("train", "validation"):
+        for item in json.loads((clips / f"something-something-v2-{split}.json").read_text()):
+            captions["grounded" if item["template"] in grounded else "metaworld"].append(item["label"].lower())
+    refer_words = {w for split in ("train", "val", "test")
+                   for r in json.loads((refer / f"{split}_expressions.json").read_text()).values()
+                   for w in WORD.findall(r["sentence"].lower())}
+    used = {w for cs in captions.values() for c in cs for w in WORD.findall(c)}
+    return {"clips": {f: len(c) for f, c in captions.items()}, "distinct": {f: len(set(c)) for f, c in captions.items()},
+            "refer_words": len(refer_words), "refer_words_covered": len(refer_words & used),
+            "refer_words_missing": sorted(refer_words - used)}
+
+
+def weight_change(runs: Path, model: str) -> float:
+    """||trained - init|| / ||init|| over every weight: whether pretraining moved the network at all."""
+    from safetensors.numpy import load_file
+    a, b = (load_file(runs / model / w / "model.safetensors") for w in ("export", "init"))
+    num = sum(float(np.sum((a[k].astype(np.float64) - b[k]) ** 2)) for k in a)
+    den = sum(float(np.sum(b[k].astype(np.float64) ** 2)) for k in b)
+    return round(float(np.sqrt(num / den)), 4)
+
+
+def positive_control(claims: list[dict], results: Results) -> list[str]:
+    """Whether each positive control passed (interval wholly above 0) and, where one failed, which link
+    of pretraining -> features -> probe failed, each measured."""
+    rows = [c for c in claims if c["id"].startswith(("grounded-", "v-cond-over-init", "r-mvp-over-init"))]
+    if not rows:
+        return []
+    lines = []
+    for c in rows:
+        ok = c["effect"]["ci95"][0] is not None and c["effect"]["ci95"][0] > 0
+        lines.append(f"- `{c['id']}`: {_cell(c['effect'])}: " + ("**passed** (interval above 0)." if ok else
+                                                                  "**failed** (interval not above 0)."))
+    for m in ("v-cond", "r-mvp"):
+        steps, recon = results.curve(m, "train/recon_step")
+        first, _, last = curves._windows(steps, recon)
+        lines.append(f"- {m}: training reconstruction fell from {first.mean():.4f} (first 10 % of steps) to "
+                     f"{last.mean():.4f} (last 10 %); its weights moved by {weight_change(results.runs, m):.3f} of "
+                     "their initial norm.")
+    return lines
 
 
 def _cell(m: dict | None) -> str:
@@ -252,22 +316,34 @@ def build(results: Results, out: Path, header: str = "", init: tuple[str, ...] =
 def markdown(claims: list[dict], results: Results, rows: dict, header: str, intent_curves: list[str],
              probes: tuple[str, ...] = PROBES, batch: int = 16) -> str:
     from .effects import __doc__ as rule
-    verdicts = {v: sum(c["verdict"] == v for c in claims) for v in (effects.REPRODUCED, effects.INCONCLUSIVE,
-                                                                    effects.NOT_REPRODUCED)}
-    lines = ["# The claims experiment", "", header, "",
-             f"**{len(claims)} claims: " + ", ".join(f"{n} {v}" for v, n in verdicts.items()) + ".** "
-             "Each effect is signed so that a positive value is the paper's direction.", "",
-             "| claim | effect (mean [95 % interval], n) | paper | verdict |", "|---|---|---|---|"]
-    for c in claims:
-        e = c["effect"]
-        lines.append(f"| `{c['id']}`: {c['claim']} | {_cell(e)} (n = {e['n']}) | {c['paper_effect']:g} | "
-                     f"**{c['verdict']}** |")
-    lines += ["", "## Verdict rule", "", rule.split("\n\n", 2)[-1].strip(), "", "## How each claim is measured", ""]
-    lines += [f"- `{c['id']}` ({c['paper_source']}): {c['measure']}." for c in claims]
+    lines = ["# The claims experiment", "", header, ""]
+    for kind, title in (("paper", "the paper's claims"), ("control", "controls of the instrument")):
+        group = [c for c in claims if c.get("kind", "paper") == kind]
+        if not group:
+            continue
+        lines += [f"**{len(group)} {title}: " + ", ".join(f"{sum(c['verdict'] == v for c in group)} {v}"
+                                                      for v in effects.VERDICTS) + ".**", "", *claims_table(group), ""]
+    lines += ["Each effect is signed so that a positive value is the paper's direction; `gate`: the task's "
+              "sensitivity gate (`eval calibrate`, results/calibration), `MDD`: the comparison's minimum "
+              "detectable difference.", "", "## Verdict rule", "", rule.split("\n\n", 2)[-1].strip(), "",
+              "## How each claim is measured", ""]
+    lines += [f"- `{c['id']}` ({c['paper_source']}): {c['claim']} Measured as {c['measure']}. "
+              f"Verdict: {c['verdict']}, {c['reason']}." for c in claims]
     left = [c.id for c in CLAIMS if c.task not in rows and c.task != "pretrain"]
     if left:
         lines += ["", f"Not run here, so not judged: {', '.join(f'`{i}`' for i in left)} (no "
                   f"{', '.join(t for t in TASKS if t not in rows)} evaluation)."]
+    if results.clips.is_dir() and results.refer.is_dir():
+        cs = caption_stats(results.clips, results.refer)
+        lines += ["", "## Pretraining captions", "",
+                  f"Train and validation clips: {cs['clips']['metaworld']} Meta-World ({cs['distinct']['metaworld']} "
+                  f"distinct captions) and {cs['clips']['grounded']} grounded tabletop clips ({cs['distinct']['grounded']} "
+                  f"distinct). The captions use **{cs['refer_words_covered']} of the {cs['refer_words']} words** of the "
+                  "refer proxy's expressions" + (f" (not: {', '.join(cs['refer_words_missing'])})."
+                                                 if cs["refer_words_missing"] else ".")]
+    pc = positive_control(claims, results)
+    if pc:
+        lines += ["", "## Positive control: did pretraining on grounded captions register at all?", "", *pc]
     lines += ["", "## Pretraining (final validation losses)", "", *_pretrain_table(results, batch), "",
               "![reconstruction](figures/reconstruction.png)", "", "![language](figures/language.png)", ""]
     probe = _probe_effects(results, probes) if probes else {}
