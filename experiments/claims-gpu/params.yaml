@@ -7,14 +7,14 @@ index:                      # drawn there, after decoding: 40 epochs is R-R3M's 
   seed: 21
   mode: paper
   val_clips: 1000
-models: [v-cond, v-cond-nolang, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
+models: [v-cond, v-cond-nolang, v-cond-shuffled, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
 eval:
   tasks: [grasp, refer]
   seeds: 3                  # head seeds (the CPU run has 2, one round on its 2 workers; 3 fit here: README "claims-gpu")
   init: [v-cond, r-mvp]     # the acceptance pair, against their own random initialisation
   baselines:
-    grasp: [oracle, random, prior, chance]            # as the root params.yaml's evaluate.baselines
-    refer: [oracle, random, mean-box, random-object, newest-object]
+    grasp: [oracle, random, pixels, prior, chance]            # as the root params.yaml's evaluate.baselines
+    refer: [oracle, random, pixels, random-object, newest-object]
 wheels:                     # what the GPU image lacks (requirements.lock's versions), cp312 manylinux
   - jsonargparse==4.54.0
   - docstring_parser==0.18.0

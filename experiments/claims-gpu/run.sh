@@ -33,12 +33,12 @@ export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 OMP_WAIT_POLICY=PASSIVE
 N=$(nproc); WK=$(( N > 2 ? N - 1 : 1 ))
 param() { python3 -c "import sys, yaml; v = yaml.safe_load(open('$P/params.yaml')); [v := v[k] for k in sys.argv[1:]]; print(*v) if isinstance(v, list) else print(v)" "$@"; }
 MODELS=$(param models) INIT=$(param eval init) SEEDS=$(param eval seeds) EPOCHS=$(param index epochs)
-TRAIN=() GRASP=(--n-train 600 --n-test 400) SEQS=48
+TRAIN=() GRASP=(--n-train 600 --n-test 400 --n-shift 200) SEQS=48
 if [ "${CLAIMS_GPU_SMOKE:-0}" = 1 ]; then      # toy size: the same commands, minutes on a CPU
   TRAIN=(--trainer.accelerator cpu --trainer.precision 32 --trainer.max_epochs 2 --trainer.limit_train_batches 24
          --trainer.limit_val_batches 1 --trainer.log_every_n_steps 1 --model.size tiny --data.batch_size 2
          --data.num_workers 0)
-  GRASP=(--n-train 24 --n-test 16) SEQS=3 SEEDS=1 EPOCHS=2
+  GRASP=(--n-train 24 --n-test 16 --n-shift 8) SEQS=3 SEEDS=1 EPOCHS=2
 fi
 stamp setup
 
@@ -77,6 +77,7 @@ done
 
 device=$(python -c "import torch; print(torch.cuda.get_device_name() if torch.cuda.is_available() else 'CPU only')")
 python -m experiments.claims --runs $R --results $E/eval --baselines $E/baselines --out $E --init $INIT \
+  --calibrations results/calibration --clips $C/clips --refer $W/eval/refer \
   --tasks $(param eval tasks) --probes --batch $(python -c "import yaml; print(yaml.safe_load(open('$P/configs/base.yaml'))['data']['batch_size'])") \
   --header "Made by \`bash experiments/claims-gpu/run.sh\` at commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown) on $device$([ "${CLAIMS_GPU_SMOKE:-0}" = 1 ] && echo ', SMOKE (toy size)')"
 stamp report

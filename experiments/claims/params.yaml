@@ -1,6 +1,5 @@
-# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`, 85.1 min
-# from a fresh clone on 2 AVX2 cores (README "Claims") at 3 control seeds; the 24 below add ~1 h (eight
-# image rows of ~7.5 min, as measured for two, and the oracle). Opt-in: the root `dvc repro` never runs it.
+# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml` (README
+# "Claims" says how long it took). Opt-in: the root `dvc repro` never runs it.
 # Decoding, tokenizing, embedding, the evaluation profile, seeds, cache and workers are the root
 # params.yaml's (dvc.yaml `vars`).
 sample:                     # more clips, tasks and cameras than the default sample, none of them evaluated
@@ -31,11 +30,13 @@ claims_eval:
   seeds: 2                  # grasp / refer head seeds: one round on 2 workers (4 were two rounds, ~7 min more; the root's baselines run 5)
   init: [v-cond, r-mvp]     # models whose own random initialisation is evaluated beside them (the acceptance pair;
                             # all seven took 14 more evaluations, ~15 min: README "Claims")
-  control_args: --seeds 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 --episodes 6
+  control_args: --seeds 0 1 2 3 4 5 6 7 8 9 10 11 --episodes 6
                             # over the sample profile. Policy seeds, not episodes, set control's power: at 24 x 6
                             # V-Cond scored 0.33 [0.18, 0.47] (MDD 0.28; per seed 0 to 1.0), the random network
-                            # 0.25 [0.13, 0.37] (MDD 0.23); 3 x 5 gave this V-Cond 0.20 for seeds 0-2. An MDD of
-                            # 0.15 would take ~80 seeds a row (~25 min a row on 2 cores); 24 took 7.5 (--workers 2)
+                            # 0.25 [0.13, 0.37], their paired difference 0.08 [-0.13, 0.28] (MDD 0.30), above every
+                            # paper control effect (0.016-0.17): control claims are `untestable` at 24 seeds as at 12,
+                            # so 12 (~3.7 min a row on 2 cores) keep the run within its 150-min budget. An MDD of
+                            # 0.15 for one row would take ~80 seeds a row (~25 min a row)
   control:                  # model (a run under runs/claims) and the extractor pooling its tokens
     v-cond: {model: v-cond, extractor: map}
     v-cond-mean: {model: v-cond, extractor: mean}
