@@ -5,7 +5,6 @@ import csv
 import json
 import shutil
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -321,17 +320,3 @@ def test_against_random_counts_intervals_wholly_above_and_reads_the_probe():
     text = "\n".join(_against_random(rows, ("v-cond", "r-mvp"), probe))
     assert text.startswith("**2 of 2") and "scaling probe" not in text      # nothing to explain
     assert _against_random({}, ("v-cond",), probe) == []                     # grasp and refer did not run
-
-
-def test_the_readme_s_claims_table_is_the_committed_claims_json(tmp_path):
-    from experiments.claims import readme
-    root = Path(__file__).resolve().parents[1]
-    claims = json.loads((root / "results/claims/claims.json").read_text())
-    assert readme.current((root / "README.md").read_text()) == readme.block(claims), \
-        "run `python -m experiments.claims.readme` after the claims report changes"
-    doc = tmp_path / "README.md"
-    doc.write_text(f"# x\n\n{readme.BEGIN}\nold\n{readme.END}\n\nafter\n")
-    assert readme.main(["--readme", str(doc), "--claims", str(root / "results/claims/claims.json")]) == 0
-    assert readme.current(doc.read_text()) == readme.block(claims) and doc.read_text().endswith("\n\nafter\n")
-    doc.write_text("no table\n")
-    assert readme.main(["--readme", str(doc)]) == 2

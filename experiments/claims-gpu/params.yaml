@@ -1,4 +1,4 @@
-# claims-gpu: the claims experiment for one GPU machine with no network (README "claims-gpu").
+# claims-gpu: the claims experiment for one GPU machine with no network (docs/claims.md "claims-gpu").
 # Here: `python experiments/claims-gpu/pack.py` after `dvc repro experiments/claims/dvc.yaml:claims-sample
 # proxy-refer`; there: `bash experiments/claims-gpu/run.sh` with .claims-gpu carried (<= 64 MiB).
 clips: 640                  # of the claims set's 1280: what fits in the carry limit beside the packed LM and wheels
@@ -10,7 +10,7 @@ index:                      # drawn there, after decoding: 40 epochs is R-R3M's 
 models: [v-cond, v-cond-nolang, v-cond-shuffled, v-dual, v-gen, r-mvp, r-r3m-vit, r-m3ae]
 eval:
   tasks: [grasp, refer]
-  seeds: 3                  # head seeds (the CPU run has 2, one round on its 2 workers; 3 fit here: README "claims-gpu")
+  seeds: 3                  # head seeds (the CPU run has 2, one round on its 2 workers; 3 fit here: docs/claims.md "claims-gpu")
   init: [v-cond, r-mvp]     # the acceptance pair, against their own random initialisation
   baselines:
     grasp: [oracle, random, pixels, prior, chance]            # as the root params.yaml's evaluate.baselines

@@ -1,5 +1,5 @@
-# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml` (README
-# "Claims" says how long it took). Opt-in: the root `dvc repro` never runs it.
+# The claims experiment (results/claims/report.md): `dvc repro experiments/claims/dvc.yaml`
+# (docs/claims.md says how long it took). Opt-in: the root `dvc repro` never runs it.
 # Decoding, tokenizing, embedding, the evaluation profile, seeds, cache and workers are the root
 # params.yaml's (dvc.yaml `vars`).
 sample:                     # more clips, tasks and cameras than the default sample, none of them evaluated
@@ -29,7 +29,7 @@ claims_eval:
   tasks: [grasp, refer]
   seeds: 2                  # grasp / refer head seeds: one round on 2 workers (4 were two rounds, ~7 min more; the root's baselines run 5)
   init: [v-cond, r-mvp]     # models whose own random initialisation is evaluated beside them (the acceptance pair;
-                            # all seven took 14 more evaluations, ~15 min: README "Claims")
+                            # all seven took 14 more evaluations, ~15 min: docs/claims.md)
   control_args: --seeds 0 1 2 3 4 5 6 7 8 9 10 11 --episodes 6
                             # over the sample profile. Policy seeds, not episodes, set control's power: at 24 x 6
                             # V-Cond scored 0.33 [0.18, 0.47] (MDD 0.28; per seed 0 to 1.0), the random network

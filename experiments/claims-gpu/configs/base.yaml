@@ -2,7 +2,7 @@
 # one GPU. Every model gets the same compute budget, 40 examples per training clip (steps x batch): an
 # epoch holds 5 single frames, 4 pairs or 1 quintet per clip, so single-frame models train 8 epochs,
 # pair models 10 and R-R3M 40 of one data-locked index (index.epochs 40 in params.yaml). Sized from
-# FLOP counts, not yet measured on a GPU: README "claims-gpu".
+# FLOP counts, not yet measured on a GPU: docs/claims.md "claims-gpu".
 seed_everything: 21
 model:
   size: small               # ViT-S/16 (paper l.245)
