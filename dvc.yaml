@@ -13,7 +13,8 @@ stages:                  # --- data: clips, manifests, shards, training examples
   sample:                # data/sample: the embedded dataset, MuJoCo-rendered clips in the Sth-Sth layout
     cmd: python -m pipeline sample --out ${sample.out} --clips ${sample.clips} --seed ${sample.seed} --workers ${workers}
     deps: [pipeline/sample, pipeline/render.py, pipeline/layout.py, pipeline/reasons.py, pipeline/__init__.py,
-      pipeline/__main__.py, pipeline/errors.py, pipeline/io.py]
+      pipeline/__main__.py, pipeline/errors.py, pipeline/io.py, pipeline/proxies/__init__.py,
+      pipeline/proxies/expressions.py, pipeline/proxies/tabletop.py]   # the grounded clips share the refer proxy's words
     params: [sample]
     outs: ["${sample.out}"]
   ingest:                # manifests/clips.parquet: the usable clips, captioned; rejects.parquet: the others and why

@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 from test_sample_sets import evaluation_tasks_and_cameras  # noqa: E402
 
 from pipeline.sample import CAMERA_SETS, CAMERAS, coverage  # noqa: E402
-from pipeline.sample.plan import CAMERA_WIDTHS, CLAIMS_TASKS, HEIGHT, MAX_WIDTH, plan_clips  # noqa: E402
+from pipeline.sample.plan import CAMERA_WIDTHS, CLAIMS_TASKS, HEIGHT, MAX_WIDTH, family, plan_clips  # noqa: E402
 from pipeline.render import (ORBIT_CAMERAS, ROLLED_CAMERAS, CameraRenderer, camera_pose, image_x,  # noqa: E402
                              is_rolled)
 
@@ -93,7 +93,8 @@ def test_orbit_names_are_not_model_cameras_and_fixed_ones_are(push):
     env, _ = push
     names = {mujoco.mj_id2name(env.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(env.model.ncam)}
     assert not set(ORBIT_CAMERAS) & names
-    assert set(CAMERA_WIDTHS) - set(ORBIT_CAMERAS) <= names and ROLLED_CAMERAS <= names
+    metaworld = {c for c in CAMERA_WIDTHS if family(c) == "metaworld"}   # grounded cameras are the tabletop's
+    assert metaworld - set(ORBIT_CAMERAS) <= names and ROLLED_CAMERAS <= names
 
 
 def test_orbit_views_are_away_from_every_evaluation_view(push):

@@ -159,7 +159,8 @@ stages:                  # --- data: the root's data stages on more clips, tasks
       results/eval/imitate/random, experiments/claims/__init__.py, experiments/claims/__main__.py, eval/report.py,
       experiments/claims/catalog.py, experiments/claims/curves.py, experiments/claims/effects.py, eval/stats.py,
       experiments/claims/report.py, experiments/__init__.py, eval/__init__.py, eval/command.py, eval/images.py,
-      pipeline/__init__.py, pipeline/io.py, pipeline/sample/grounded.py]
+      pipeline/__init__.py, pipeline/io.py, pipeline/sample, pipeline/proxies/__init__.py, pipeline/proxies/expressions.py,
+      pipeline/proxies/tabletop.py, pipeline/render.py, pipeline/layout.py, pipeline/reasons.py, pipeline/errors.py]
     params: [experiments/claims/params.yaml: [claims_eval.init]]
     outs: [results/claims/claims.json: {cache: false}, results/claims/report.md: {cache: false},
       results/claims/figures: {cache: false}]
