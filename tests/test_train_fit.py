@@ -63,8 +63,11 @@ def test_configs_parse_with_print_config(config, capsys):
         cli(["fit", "--config", str(config), "--print_config"])
     assert e.value.code == 0
     out = capsys.readouterr().out
-    model = "v-cond" if config.stem.startswith("probe-") else config.stem     # claims/ probes are v-cond runs
+    # claims/ probes and the caption-shuffle control are v-cond runs
+    model = "v-cond" if config.stem.startswith("probe-") or config.stem == "v-cond-shuffled" else config.stem
     assert f"model: {model}" in out and "max_epochs" in out
+    if config.stem == "v-cond-shuffled":
+        assert "shuffle_captions: 1" in out
     family = "" if config.parent.name == "configs" else config.parent.name + "/"
     assert f"default_root_dir: runs/{family}{config.stem}" in out          # each recipe has its own run folder
 
