@@ -140,7 +140,7 @@ stages:                  # --- data: the root's data stages on more clips, tasks
     wdir: ../..
     cmd: python -m experiments.claims --runs runs/claims --results results/claims/eval --baselines results/eval
       --out results/claims --params experiments/claims/params.yaml --header "Made by \`dvc repro experiments/claims/dvc.yaml\` at commit
-      $(git rev-parse --short HEAD 2>/dev/null || echo unknown) (the README's Claims section says how long it took)"
+      $(git rev-parse --short HEAD 2>/dev/null || echo unknown) (docs/claims.md says how long it took)"
     deps: [runs/claims/v-cond/metrics.json, runs/claims/v-cond/csv/metrics.csv, runs/claims/v-cond-nolang/metrics.json,
       runs/claims/v-cond-nolang/csv/metrics.csv, runs/claims/v-cond-shuffled/metrics.json,
       runs/claims/v-cond-shuffled/csv/metrics.csv, runs/claims/v-cond-shuffled/export, runs/claims/v-cond-shuffled/init,

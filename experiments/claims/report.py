@@ -317,7 +317,7 @@ def markdown(claims: list[dict], results: Results, rows: dict, header: str, inte
              probes: tuple[str, ...] = PROBES, batch: int = 16) -> str:
     from .effects import __doc__ as rule
     lines = ["# The claims experiment", "", header, ""]
-    for kind, title in (("paper", "the paper's claims"), ("control", "controls of the instrument")):
+    for kind, title in (("paper", "claims of the paper"), ("control", "controls of the instrument")):
         group = [c for c in claims if c.get("kind", "paper") == kind]
         if not group:
             continue
