@@ -169,7 +169,10 @@ def test_run_sh_end_to_end_at_toy_size(tmp_path):
                             "CLAIMS_GPU_SITE": str(tmp_path / "site")})
     assert r.returncode == 0, r.stderr[-3000:]
     claims = json.loads((tmp_path / "out" / "claims.json").read_text())
-    assert {c["id"] for c in claims} >= {"v-cond-over-r-mvp-grasp", "v-cond-over-r-r3m-refer"}
+    from experiments.claims.catalog import CLAIMS
+    judged = [c.id for c in CLAIMS if c.task in ("pretrain", "grasp", "refer")]      # the catalogue's, controls too
+    assert [c["id"] for c in claims] == judged and len(judged) == 14
+    assert all(c["gate"]["sensitive"] for c in claims if c["task"] in ("grasp", "refer"))   # the committed gates
     assert not any(c["id"].endswith("-control") for c in claims)
     assert "SMOKE" in (tmp_path / "out" / "report.md").read_text()
     assert (tmp_path / "out" / "claims-gpu.tar.gz").stat().st_size > 0
