@@ -22,12 +22,9 @@ def marker(name: str) -> tuple[str, str]:
             f"<!-- /{name} -->")
 
 
-def _cell(m: dict | None) -> str:
-    return "–" if m is None else f"{m['mean']:.3f} [{m['ci95'][0]:.3f}, {m['ci95'][1]:.3f}]"
-
-
 def results_block(results: Path = RESULTS) -> list[str]:
     from eval.report import LABELS
+    from .claims.report import _cell
     head = "| row | " + " | ".join(f"{t} {LABELS[m]}" for t, m in COLUMNS) + " |"
     lines = [head, "|---" * (len(COLUMNS) + 1) + "|"]
     for row in (*MODELS, *BASELINES):
@@ -40,15 +37,10 @@ def results_block(results: Path = RESULTS) -> list[str]:
 
 
 def claims_block(claims_json: Path = CLAIMS) -> list[str]:
-    from .claims.effects import VERDICTS
-    from .claims.report import claims_table
-    claims = json.loads(claims_json.read_text())
+    from .claims.report import claims_table, verdict_groups
     out = []
-    for kind, title in (("paper", "claims of the paper"), ("control", "controls of the instrument")):
-        group = [c for c in claims if c.get("kind", "paper") == kind]
-        if group:
-            counts = ", ".join(f"{sum(c['verdict'] == v for c in group)} {v}" for v in VERDICTS)
-            out += [f"{len(group)} {title}: {counts}.", "", *claims_table(group), ""]
+    for title, group, counts in verdict_groups(json.loads(claims_json.read_text())):
+        out += [f"{len(group)} {title}: {counts}.", "", *claims_table(group), ""]
     return out[:-1]
 
 

@@ -9,6 +9,7 @@ Student-t interval over blocks (n = blocks).
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,6 @@ def relative_gap(a: tuple, b: tuple, start: float = 0.5) -> dict:
 
 def val_batches(path: Path, term: str = "recon") -> np.ndarray:
     """The last validation's per-batch losses a run wrote to its metrics.json (train/module.py)."""
-    import json
     d = json.loads(Path(path).read_text())
     key = f"val_batches/{term}"
     if key not in d:

@@ -22,21 +22,25 @@ interest stated with the claim) and the comparison's minimum detectable differen
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from statistics import NormalDist
 
+from eval import stats
 from eval.report import nested, paired_difference
 
 REPRODUCED, NOT_REPRODUCED, INCONCLUSIVE, UNTESTABLE = "reproduced", "not reproduced", "inconclusive", "untestable"
 VERDICTS = (REPRODUCED, NOT_REPRODUCED, INCONCLUSIVE, UNTESTABLE)
-Z_POWER = 1.959964 + 0.841621          # z_{0.975} + z_{0.8}
 
 
 def detectable(effect: dict) -> float | None:
-    """The MDD of a difference with this 95 % interval: 2.8 x its standard error (half-width / 1.96)."""
+    """The MDD of a difference with this 95 % interval: 2.8 x its standard error (half-width / 1.96),
+    as `eval/stats.py` computes it (whose `se` is each run's, so the difference's over sqrt 2)."""
     low, high = effect["ci95"]
     if low is None or high is None:
         return None
-    return round(Z_POWER * (high - low) / (2 * 1.959964), 4)
+    se = (high - low) / (2 * NormalDist().inv_cdf(0.975))
+    return round(stats.detectable_difference(se / math.sqrt(2)), 4)
 
 
 def verdict(effect: dict, paper_effect: float, sensitive: bool | None = None) -> tuple[str, str]:

@@ -44,6 +44,19 @@ def judge(results: Results, tasks: tuple[str, ...] = TASKS) -> list[dict]:
     return out
 
 
+GROUPS = (("paper", "claims of the paper"), ("control", "controls of the instrument"))
+
+
+def verdict_groups(claims: list[dict]) -> list[tuple[str, list[dict], str]]:
+    """(title, claims, "n reproduced, n not reproduced, ...") per kind present, paper claims first."""
+    out = []
+    for kind, title in GROUPS:
+        group = [c for c in claims if c.get("kind", "paper") == kind]
+        if group:
+            out.append((title, group, ", ".join(f"{sum(c['verdict'] == v for c in group)} {v}" for v in effects.VERDICTS)))
+    return out
+
+
 def claims_table(claims: list[dict]) -> list[str]:
     """The verdict table of `claims` (claims.json entries); the README's Claims table is this one."""
     lines = ["| claim | effect (mean [95 % interval], n) | paper | gate | MDD | verdict |", "|---|---|---|---|---|---|"]
@@ -88,7 +101,7 @@ def weight_change(runs: Path, model: str) -> float:
 def positive_control(claims: list[dict], results: Results) -> list[str]:
     """Whether each positive control passed (interval wholly above 0) and, where one failed, which link
     of pretraining -> features -> probe failed, each measured."""
-    rows = [c for c in claims if c["id"].startswith(("grounded-", "v-cond-over-init", "r-mvp-over-init"))]
+    rows = [c for c in claims if c.get("kind") == "control" and c["task"] in ("grasp", "refer")]
     if not rows:
         return []
     lines = []
@@ -317,12 +330,8 @@ def markdown(claims: list[dict], results: Results, rows: dict, header: str, inte
              probes: tuple[str, ...] = PROBES, batch: int = 16) -> str:
     from .effects import __doc__ as rule
     lines = ["# The claims experiment", "", header, ""]
-    for kind, title in (("paper", "claims of the paper"), ("control", "controls of the instrument")):
-        group = [c for c in claims if c.get("kind", "paper") == kind]
-        if not group:
-            continue
-        lines += [f"**{len(group)} {title}: " + ", ".join(f"{sum(c['verdict'] == v for c in group)} {v}"
-                                                      for v in effects.VERDICTS) + ".**", "", *claims_table(group), ""]
+    for title, group, counts in verdict_groups(claims):
+        lines += [f"**{len(group)} {title}: {counts}.**", "", *claims_table(group), ""]
     lines += ["Each effect is signed so that a positive value is the paper's direction; `gate`: the task's "
               "sensitivity gate (`eval calibrate`, results/calibration), `MDD`: the comparison's minimum "
               "detectable difference.", "", "## Verdict rule", "", rule.split("\n\n", 2)[-1].strip(), "",
