@@ -7,8 +7,11 @@ refer to it, and get the expression as separate frozen text tokens from `Languag
 
 The cache file is ``<cache>/<task>/<key>.safetensors`` where the key is the sha256 of everything the
 features depend on: the featurizer's identity (weights digest), the data's content digest, the task's
-preprocessing version and the language inputs. Tokens are stored fp16 (as the reference's
-precision-agnostic heads need only that), written atomically.
+preprocessing version and the language inputs. The pathway's text tokens depend only on the pathway
+and the sentences, so they are cached apart (``<cache>/text/<key>.safetensors``) and computed once
+for every vision-only backbone, baseline and calibration rung that reads the same sentences (on the
+refer proxy ~50 s each on 2 cores). Tokens are stored fp16 (as the reference's precision-agnostic
+heads need only that), written atomically.
 """
 from __future__ import annotations
 
@@ -95,6 +98,28 @@ def cache_key(parts: dict) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:32]
 
 
+def text_features(pathway: LanguagePathway, texts: Sequence[str], cache: str | os.PathLike | None = None,
+                  chunk: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pathway's tokens [E, L, Dt] (fp16) and mask of `texts`, cached by the pathway and the
+    sentences. Each distinct sentence is encoded once (the refer proxy's 12,096 expressions hold
+    3,791), in chunks of `chunk`: the frozen LM encodes each row alone, so its bytes do not depend on
+    which rows share its batch (tests/test_eval_harness.py checks)."""
+    digest = hashlib.sha256(json.dumps(list(texts)).encode()).hexdigest()
+    path = cache_root(cache) / "text" / f"{cache_key({'pathway': pathway.identity, 'texts': digest, 'chunk': chunk})}.safetensors"
+    if path.is_file():
+        t = load_file(str(path))
+        return t["text"], t["text_mask"].bool()
+    distinct = list(dict.fromkeys(texts))
+    row = {t: i for i, t in enumerate(distinct)}
+    chunks = [pathway(distinct[i:i + chunk]) for i in range(0, len(distinct), chunk)]
+    where = torch.tensor([row[t] for t in texts], dtype=torch.long)
+    text = torch.cat([c.tokens for c in chunks]).to(torch.float16)[where]
+    mask = torch.cat([c.mask for c in chunks])[where]
+    with atomic_output(path) as tmp:
+        save_file({"text": text.contiguous(), "text_mask": mask.to(torch.uint8).contiguous()}, str(tmp))
+    return text, mask
+
+
 def compute(featurizer, load_item: Callable[[int], tuple[torch.Tensor, str | None]], n_items: int,
             batch_size: int = 32, precision: str = "fp32",
             reduce: Callable[[Encoded, range], Encoded] | None = None) -> tuple[torch.Tensor, torch.Tensor, int, tuple[int, int] | None]:
@@ -137,21 +162,15 @@ def features(task: str, featurizer, *, items: int, load_item: Callable[[int], tu
                      **({"precision": precision} if precision != "fp32" else {}),
                      **({"reduction": reduction} if reduction else {})})
     path = cache_root(cache) / task / f"{key}.safetensors"
+    text = text_features(pathway, texts, cache) if use_pathway else (None, None)
     if path.is_file():
         t = load_file(str(path))
         meta = json.loads(path.with_suffix(".json").read_text())
-        return FeatureTable(t["tokens"], t["mask"].bool(), t["index"], t.get("text"),
-                            t["text_mask"].bool() if "text_mask" in t else None, meta["n_cls"],
+        return FeatureTable(t["tokens"], t["mask"].bool(), t["index"], *text, meta["n_cls"],
                             tuple(meta["grid"]) if meta["grid"] else None), path, True
     tok, mask, n_cls, grid = compute(featurizer, load_item, items, batch_size, precision, reduce)
-    table = FeatureTable(tok, mask, torch.as_tensor(list(index), dtype=torch.long), n_cls=n_cls, grid=grid)
-    if use_pathway:
-        chunks = [pathway(texts[i:i + 256]) for i in range(0, len(texts), 256)]
-        table.text = torch.cat([c.tokens for c in chunks]).to(torch.float16)
-        table.text_mask = torch.cat([c.mask for c in chunks])
+    table = FeatureTable(tok, mask, torch.as_tensor(list(index), dtype=torch.long), *text, n_cls=n_cls, grid=grid)
     tensors = {"tokens": table.tokens, "mask": table.mask.to(torch.uint8), "index": table.index}
-    if table.text is not None:
-        tensors.update(text=table.text, text_mask=table.text_mask.to(torch.uint8))
     write_json(path.with_suffix(".json"), {"task": task, "featurizer": featurizer.identity, "data": data_digest,
                                            "preprocessing": preprocessing, "n_cls": n_cls, "grid": grid})
     with atomic_output(path) as tmp:

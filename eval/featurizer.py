@@ -63,23 +63,34 @@ def _per_frame(preprocess: Callable, images: torch.Tensor) -> torch.Tensor:
 
 
 class _RememberedLM(nn.Module):
-    """A frozen language model that returns its earlier output for a batch of (ids, mask) it has seen:
-    rollouts encode one instruction (or the <NULL> caption) at every step, and the frozen LM took
-    more than half of a tiny V-Cond's time per query. The same batch gives the same bytes."""
+    """A frozen language model that encodes each distinct sentence (row of ids and mask) once and
+    returns its earlier output after: rollouts encode one instruction (or the <NULL> caption) at every
+    step, and refer's 12,096 (image, expression) items hold 3,791 sentences; the frozen LM took more
+    than half of a tiny V-Cond's time per query. The LM encodes each row alone (attention within the
+    row), so a row's bytes do not depend on its batch-mates (tests/test_eval_harness.py checks)."""
 
-    def __init__(self, lm: nn.Module, size: int = 32):
+    def __init__(self, lm: nn.Module, size: int = 8192):
         super().__init__()
         self.inner, self.size, self._memo = lm, size, OrderedDict()
 
     def forward(self, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        key = (tuple(ids.shape), ids.cpu().numpy().tobytes(), mask.cpu().numpy().tobytes())
-        if key in self._memo:
-            self._memo.move_to_end(key)
-            return self._memo[key]
-        out = self._memo[key] = self.inner(ids, mask)
-        if len(self._memo) > self.size:
+        keys = [(r.numpy().tobytes(), m.numpy().tobytes()) for r, m in zip(ids.cpu(), mask.cpu())]
+        first: dict = {}                    # each unseen sentence's first row in this batch
+        for i, k in enumerate(keys):
+            if k not in self._memo:
+                first.setdefault(k, i)
+        new = list(first.values())
+        if new:
+            out = self.inner(ids[new], mask[new])
+            for i, row in zip(new, out):
+                self._memo[keys[i]] = row
+        rows = []
+        for k in keys:
+            self._memo.move_to_end(k)
+            rows.append(self._memo[k])
+        while len(self._memo) > self.size:
             self._memo.popitem(last=False)
-        return out
+        return torch.stack(rows)
 
     def __getattr__(self, name: str):
         try:

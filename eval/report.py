@@ -304,7 +304,8 @@ def build(results: Path, calibration: Path, out: Path) -> dict:
             figures[f"calibration-{task}"] = f"report/calibration-{task}.png"
             calibration_figure(cals[task], out / figures[f"calibration-{task}"])
     if not report:
-        raise FileNotFoundError(f"no results under {results} for any of {', '.join(TASKS)}")
+        raise FileNotFoundError(f"no results under {results} for any of {', '.join(TASKS)}: "
+                                f"`dvc repro` makes them (or `python -m eval TASK --model ...` one at a time)")
     write_json(out / "report.json", report)
     text = markdown(report, sig, notes, cals, figures, powers)
     write_bytes(out / "report.md", text.encode())

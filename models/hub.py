@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Callable
 
@@ -85,6 +86,10 @@ def _resolve(name_or_path: str | os.PathLike, cache: Path) -> Path:
         return p
     name = str(name_or_path)
     if name not in NAMES:
+        run = re.fullmatch(r"(?:.*/)?runs/([^/]+)/export/?", name)
+        if run:          # the DVC pipeline's checkpoint folder, not made yet
+            raise FileNotFoundError(f"{name} does not exist yet: `dvc repro pretrain@{run.group(1)}` trains it "
+                                    f"(or `python -m train fit --config train/configs/{run.group(1)}.yaml`)")
         raise FileNotFoundError(f"{name!r} is neither a path nor a model name ({', '.join(NAMES)})")
     folder = cache / name
     if (folder / "config.json").is_file() or (folder / f"{name}-config.json").is_file():

@@ -37,6 +37,8 @@ def build_language_model(source: str = "minilm", config: dict | None = None) -> 
         defaults = dict(vocab_size=30522, hidden_size=32, num_hidden_layers=2, num_attention_heads=2,
                         intermediate_size=64, max_position_embeddings=64)
         return BertModel(BertConfig(**{**defaults, **cfg}), add_pooling_layer=False)
+    from transformers.utils import logging as hf_logging
+    hf_logging.disable_progress_bar()            # a 0.1-s "Loading weights" bar in every log
     name = {"minilm": str(bundled_dir()), "distilbert": "distilbert-base-uncased"}.get(source, source)
     try:
         return AutoModel.from_pretrained(name, local_files_only=True)

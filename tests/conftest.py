@@ -12,17 +12,17 @@ from synth import make_dataset  # noqa: E402
 
 
 def pytest_addoption(parser):
-    parser.addoption("--all", action="store_true", help="run the full tier too (tests marked `full`): what CI runs")
+    parser.addoption("--all", action="store_true", help="also run the tests marked `slow`: what CI runs")
 
 
 def pytest_collection_modifyitems(config, items):
-    """The default tier: every test not marked `full`; `--all`: every test."""
+    """The default tier: every test not marked `slow`; `--all`: every test."""
     if config.getoption("--all"):
         return
-    full = [item for item in items if item.get_closest_marker("full")]
-    if full:
-        config.hook.pytest_deselected(items=full)
-        items[:] = [item for item in items if not item.get_closest_marker("full")]
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
 
 
 @pytest.fixture(scope="session")

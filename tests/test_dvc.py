@@ -2,7 +2,7 @@
 test here: every stage runs, a second `dvc repro` is a no-op and `dvc plots show` renders offline
 (the default tier); a fresh clone at another path reproduces it to the byte (`git status` clean, the
 same `dvc.lock`), and pointing `data.root` at another Sth-Sth folder is all it takes to switch
-datasets, with `dvc metrics diff HEAD~1` after the commit (the full tier, `./dev test --all`)."""
+datasets, with `dvc metrics diff HEAD~1` after the commit (the slow tier, `./dev test --all`)."""
 import csv
 import hashlib
 import json
@@ -156,7 +156,7 @@ def commit_run(work: Path) -> None:
         assert "results/curves/val-loss.csv" in tracked and not any(t.startswith("shards/") for t in tracked)
 
 
-@pytest.mark.full
+@pytest.mark.slow
 def test_a_fresh_clone_at_another_path_reproduces_every_byte(tiny_repro):
     work, _, beside = tiny_repro
     clone = work.parent / "elsewhere" / "clone"
@@ -173,7 +173,7 @@ def test_a_fresh_clone_at_another_path_reproduces_every_byte(tiny_repro):
     shutil.rmtree(clone.parent)
 
 
-@pytest.mark.full
+@pytest.mark.slow
 def test_switching_to_another_dataset_is_a_params_change(tiny_repro):
     """A real download is a params change: point data.root at another Sth-Sth folder."""
     work, _, _ = tiny_repro

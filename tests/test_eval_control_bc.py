@@ -91,6 +91,7 @@ def test_features_are_cached_and_training_reduces_loss(setup):
     assert losses[-1] < 0.5 * losses[0]
 
 
+@pytest.mark.slow
 def test_random_features_stay_low(setup):
     paths, env, frames, table, proprio, actions, seeds, _ = setup
     cfg = ControlConfig(steps=1000, eval_every=1000, episodes=4, horizon=HORIZON)
@@ -98,6 +99,7 @@ def test_random_features_stay_low(setup):
     assert result["max_success"] <= 0.3
 
 
+@pytest.mark.slow
 def test_oracle_reaches_high_success(demos):
     result = run(ORACLE, CFG, demos=demos, log=lambda m: None)
     (r,) = result["runs"]
@@ -109,6 +111,7 @@ def test_oracle_reaches_high_success(demos):
     assert result["summary"]["all"]["max_success"] == r["max_success"]
 
 
+@pytest.mark.slow
 def test_lockstep_waves_give_each_episode_what_it_gets_alone(demos):
     """Held-out episodes stepped in lockstep waves (uneven: 5 episodes on 2 envs, most ending early at
     success) are the episodes run one at a time: the oracle's policy is batch-independent, so every
@@ -120,6 +123,7 @@ def test_lockstep_waves_give_each_episode_what_it_gets_alone(demos):
     assert 0 < waves["max_success"] and len({e["steps"] for e in alone["curve"][-1]["episodes"]}) > 1
 
 
+@pytest.mark.slow
 def test_policy_seeds_over_workers_give_the_bytes_of_one_process(demos):
     """Two worker processes rebuild the model from its spec and their own envs, and run the same
     (seed) policies as this process does alone: every curve, episode and loss equal."""

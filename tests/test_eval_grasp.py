@@ -138,6 +138,16 @@ def test_malformed_inputs_name_the_file(arc_root, case, message):
         assert str(arc_root) in str(e.value)
 
 
+@pytest.mark.parametrize("rows, n, ties", [(1, 6400, False), (37, 4321, True), (150, 6400, False), (3, 101, True)])
+def test_upper_quantiles_are_torch_quantile_to_the_bit(rows, n, ties):
+    from eval.grasp.metrics import upper_quantiles
+    g = torch.Generator().manual_seed(rows * n)
+    flat = torch.rand(rows, n, generator=g)
+    flat = (flat * 10).round() / 10 if ties else flat
+    levels = [0.99, 0.95, 0.9]
+    assert torch.equal(upper_quantiles(flat, levels), torch.quantile(flat, torch.tensor(levels), dim=1))
+
+
 def test_pooled_precision_by_hand():
     """Image A: top-1 pixel positive; of its 64 pixels above the 0.99 quantile 48 are positive, 16
     negative. Image B: top-1 negative; above its 0.99 quantile 10 negative, 54 unlabelled."""

@@ -52,7 +52,9 @@ def test_featurizer_contract(name):
         assert not torch.allclose(enc.tokens, other.tokens)
 
 
-@pytest.mark.parametrize("name", MODELS)
+# one language backbone and one vision-only one in the default tier; every other adapter in the slow tier
+@pytest.mark.parametrize("name", [n if n in ("v-cond", "r-mvp") else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in MODELS])
 def test_every_adapter_trains_both_heads_end_to_end(name, datasets, tmp_path):
     arc_root, ocid_root = datasets
     f = tiny(name)          # heads capped at 256 wide: ResNet-50's 2048-d tokens would make them 70 M parameters
@@ -81,6 +83,50 @@ def test_feature_cache_is_keyed_by_weights_and_data(datasets, tmp_path):
         next(f.model.parameters()).add_(0.1)
     c = run_grasp(ModelFeaturizer(f.model, f._preprocess, "v-cond"), arc_root, cfg, cache=tmp_path, log=quiet)
     assert not c["features"]["feature_cache_hit"] and c["features"]["feature_cache"] != fa["feature_cache"]
+
+
+def test_pathway_text_is_computed_once_for_every_vision_only_backbone(datasets, tmp_path, monkeypatch):
+    """Two vision-only backbones on refer: the second reads the sentences' tokens from the text cache,
+    and its numbers are those of a run that computed them itself."""
+    _, ocid_root = datasets
+    cfg, quiet = ReferConfig(epochs=1, batch_size=4, seeds=1), (lambda m: None)
+    calls = []
+    original = LanguagePathway.__call__
+    monkeypatch.setattr(LanguagePathway, "__call__", lambda self, texts: calls.append(len(texts)) or original(self, texts))
+    run_refer(tiny("r-mvp"), ocid_root, cfg, cache=tmp_path / "shared", log=quiet)
+    first = len(calls)
+    shared = run_refer(tiny("r-r3m-vit"), ocid_root, cfg, cache=tmp_path / "shared", log=quiet)
+    assert first > 0 and len(calls) == first                    # the second backbone embedded no sentence
+    assert len(list((tmp_path / "shared" / "text").glob("*.safetensors"))) == 1
+    alone = run_refer(tiny("r-r3m-vit"), ocid_root, cfg, cache=tmp_path / "alone", log=quiet)
+    assert shared["metrics"] == alone["metrics"] and shared["items"] == alone["items"]
+
+
+def test_each_distinct_sentence_is_encoded_once_and_gives_the_bytes_of_a_whole_batch(tmp_path):
+    """The frozen LM's rows do not depend on their batch-mates, so encoding only the sentences not yet
+    seen (the remembered LM, the pathway's text cache) gives the bytes of encoding every row."""
+    from eval.features import text_features
+    from eval.featurizer import _RememberedLM
+    pathway = LanguagePathway()
+    texts = ["the red box", "the blue ball left of the box", "the red box", "a green cylinder on top",
+             "the blue ball left of the box", "the small box"] * 6 + ["the large ball"]
+    whole = pathway(texts)
+    tokens, mask = text_features(pathway, texts, tmp_path, chunk=4)
+    assert torch.equal(tokens, whole.tokens.to(torch.float16)) and torch.equal(mask, whole.mask)
+    t = pathway.tokenizer(texts, padding="max_length", truncation=True, max_length=20, return_tensors="pt")
+    ids, m = t["input_ids"], t["attention_mask"]
+    inner_calls = []
+
+    class Counted(nn.Module):
+        def forward(self, i, k):
+            inner_calls.append(len(i))
+            return pathway.lm(i, k)
+
+    remembered = _RememberedLM(Counted())
+    first = remembered(ids[:8], m[:8])
+    again = remembered(ids, m)
+    assert inner_calls == [4, 1]           # 4 distinct sentences in the first 8 rows, 1 new one after them
+    assert torch.equal(first, pathway.lm(ids[:8], m[:8])) and torch.equal(again, pathway.lm(ids, m))
 
 
 def test_an_outside_module_plugs_in(datasets, tmp_path):

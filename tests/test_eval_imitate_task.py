@@ -178,6 +178,7 @@ def test_cli_writes_metrics_with_intervals_items_and_details(oracle_out):
     assert [e["env_seed"] for e in opens] == [e["env_seed"] for e in episodes["clean"]]   # one scene, one layout
 
 
+@pytest.mark.slow
 def test_oracle_succeeds_and_random_features_stay_well_below(oracle_out, tmp_path):
     oracle = json.loads((oracle_out / "metrics.json").read_text())
     assert oracle["credit"]["mean"] >= 0.9 and oracle["which_task"]["mean"] >= 0.9

@@ -105,7 +105,7 @@ def test_plugins_run_refer_with_every_extractor_and_profile(spec, extra, data, o
     ("plugmod:no_dim", "without an integer embed_dim"),
     ("plugmod:wrong_width", "expected [2, N, 7]"),
     ("plugmod:broken", "calling broken() failed: RuntimeError: no weights here"),
-    ("runs/nothing/export", "neither a path nor a model name"),
+    ("runs/nothing/export", "runs/nothing/export does not exist yet: `dvc repro pretrain@nothing` trains it"),
 ])
 def test_bad_specs_are_one_line_errors(spec, message, data, on_path, tmp_path, capsys):
     code, _ = cli("grasp", spec, data[1], tmp_path)

@@ -10,7 +10,7 @@ import pytest
 from eval.__main__ import main as eval_main
 from pipeline.proxies import grasp, refer
 
-pytestmark = pytest.mark.full
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

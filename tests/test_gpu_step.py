@@ -18,6 +18,7 @@ gpu_step = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(gpu_step)
 
 
+@pytest.mark.slow
 def test_every_preset_steps_on_cpu_at_tiny_size(capsys):
     assert gpu_step.main(["--device", "cpu", "--size", "tiny", "--steps", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -47,7 +48,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert err.startswith("error: ") and message in err and "\n" not in err
 
 
-@pytest.mark.full
+@pytest.mark.slow
 def test_reference_rows_sit_beside_ours(capsys):
     """--reference: the authors' models at our batch and precision, FLOPs counted the same way."""
     subprocess.run(["bash", str(REPO / "tests/reference/setup_ref_env.sh"), str(REF_VENV)], check=True,

@@ -232,6 +232,8 @@ def test_load_errors_say_which_file_to_put_where(tmp_path):
         models.load("v-cond", cache=tmp_path)
     with pytest.raises(FileNotFoundError, match="neither a path nor a model name"):
         models.load("no-such-model", cache=tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"`dvc repro pretrain@v-gen` trains it"):    # the next step
+        models.load(tmp_path / "runs" / "v-gen" / "export", cache=tmp_path)
     torch.manual_seed(0)
     m = models.build(cfg("v-cond"))
     models.save(m, tmp_path / "x")

@@ -6,14 +6,21 @@ import re
 from pipeline.progress import progress
 
 
-def test_off_a_terminal_a_line_every_tenth_with_rate_and_eta_then_a_summary():
-    out = io.StringIO()
-    assert list(progress(range(100), 100, "decode", "shard", stream=out, tty=False)) == list(range(100))
+def test_off_a_terminal_a_line_every_ten_seconds_with_rate_and_eta_then_a_summary():
+    out, ticks = io.StringIO(), iter(range(0, 1000, 3))         # each item takes 3 s
+    items = progress(range(100), 100, "decode", "shard", stream=out, tty=False, clock=lambda: next(ticks))
+    assert list(items) == list(range(100))
     lines = out.getvalue().splitlines()
-    assert len(lines) == 10                                  # 10 %, ..., 90 %, then the summary
-    assert re.fullmatch(r"decode: 10/100 shards \(10 %\), [\d.]+ shard/s, \d+:\d\d left", lines[0])
-    assert lines[8].startswith("decode: 90/100 shards (90 %)")
+    assert len(lines) == len(range(4, 100, 4)) + 1           # a line per 4 items (12 s >= 10 s), then the summary
+    assert re.fullmatch(r"decode: 4/100 shards \(4 %\), 0.3 shard/s, 4:48 left", lines[0])
+    assert lines[1].startswith("decode: 8/100 shards (8 %)")
     assert re.fullmatch(r"decode: 100 shards in \d+:\d\d \([\d.]+ shard/s\)", lines[-1])
+
+
+def test_a_fast_loop_prints_only_its_summary_off_a_terminal():
+    out = io.StringIO()
+    list(progress(range(1000), 1000, "features", "batch", stream=out, tty=False))
+    assert re.fullmatch(r"features: 1000 batches in \d+:\d\d \([\d.]+ batch/s\)\n", out.getvalue())
 
 
 def test_on_a_terminal_a_tqdm_bar(monkeypatch):

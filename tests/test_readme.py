@@ -9,10 +9,15 @@ from experiments import readme
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_readme_s_tables_are_the_committed_results():
-    text = (ROOT / "README.md").read_text()
-    for name in readme.BLOCKS:
-        assert readme.current(text, name) == readme.block(name), "run `python -m experiments.readme`"
+def test_the_readme_s_and_docs_tables_are_the_committed_results(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    held = {page: readme.held(page.read_text()) for page in readme.pages()}
+    assert set(held[Path("README.md")]) == {"results-table", "claims-table"}
+    assert {name for names in held.values() for name in names} == set(readme.BLOCKS)   # every block is on a page
+    for page, names in held.items():
+        for name in names:
+            assert readme.current(page.read_text(), name) == readme.block(name), \
+                f"{page}: run `python -m experiments.readme`"
 
 
 def test_the_readme_is_short_and_every_relative_link_resolves():

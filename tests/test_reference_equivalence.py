@@ -25,7 +25,7 @@ REF_VENV = Path(os.environ.get("VOLTRON_REF_VENV", REPO / ".venv-ref"))
 TOL = 1e-5
 PARAM_TOL = 1e-4     # after 3 steps at lr 6e-4; the worst case is a key bias, whose gradient is only
                      # roundoff (softmax ignores it) and which Adam's normalisation turns into ~2e-5 moves
-pytestmark = pytest.mark.full
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

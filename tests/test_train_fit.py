@@ -41,6 +41,7 @@ def test_every_model_fits_a_few_steps_and_exports(data, name, tmp_path):
     assert type(exported).__name__ == type(module.net).__name__
 
 
+@pytest.mark.slow
 def test_compiled_blocks_fit_like_eager_ones(data):
     """`compile: true` (the paper recipes) inside Lightning's deterministic mode: the same losses."""
     m, s = data

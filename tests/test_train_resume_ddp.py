@@ -54,7 +54,7 @@ def test_killed_and_resumed_run_matches_uninterrupted(built, tmp_path, name):
     assert resumed == full[3:], "same examples, same losses (bitwise), from the next unseen example on"
 
 
-@pytest.mark.full
+@pytest.mark.slow
 def test_ddp_ranks_get_disjoint_equal_slices_that_cover_the_epoch(built, tmp_path):
     _, m, s = built
     with warnings.catch_warnings():

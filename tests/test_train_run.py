@@ -143,7 +143,7 @@ def test_resume_from_an_end_of_epoch_checkpoint_exports_the_same_bytes(data, tmp
     assert e.value.code == 2 and "without training a step" in capsys.readouterr().err
 
 
-@pytest.mark.full
+@pytest.mark.slow
 def test_a_run_killed_after_its_first_checkpoint_resumes_from_last_ckpt(data, tmp_path):
     """SIGKILL while the second epoch runs (slowed by a callback that changes nothing else), then
     `--ckpt_path last.ckpt`: the uninterrupted run's bytes. Every run is its own process, as a user's

@@ -10,7 +10,9 @@
 """
 from __future__ import annotations
 
+import logging
 import sys
+import warnings
 from pathlib import Path
 
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -20,11 +22,27 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from .datamodule import PretrainData
 from .module import PretrainModule
 from .needs import RunError
+from .summary import Summary
 from .throughput import Throughput
 
 BASE = "base.yaml"
 DEFAULTS = {"reload_dataloaders_every_n_epochs": 1, "use_distributed_sampler": False, "accelerator": "cpu",
-            "devices": 1, "deterministic": True}
+            "devices": 1, "deterministic": True, "enable_model_summary": False}   # train/summary.py prints ours
+
+
+class _NoTip(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("💡 Tip")
+
+
+def quiet() -> None:
+    """Silence what a user cannot act on: Lightning's advert for its cloud logger, its use of a
+    pytree API torch deprecates, and its eval-mode warning (the frozen language model is meant to
+    be; train/summary.py warns, by name, about any other module in eval mode)."""
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
+        logging.getLogger(name).addFilter(_NoTip())
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)` is deprecated")
+    warnings.filterwarnings("ignore", message=r"Found \d+ module\(s\) in eval mode at the start of training")
 
 
 def with_bases(args: list[str]) -> list[str]:
@@ -67,7 +85,7 @@ class PretrainCLI(LightningCLI):
                     steps = getattr(cb, "_every_n_train_steps", 0) > 0
                     cb.dirpath = str(Path(root).resolve() / "checkpoints" / ("steps" if steps else ""))
         trainer = super().instantiate_trainer(**kwargs)
-        trainer.callbacks.append(Throughput(patch=self.model.cfg.patch))
+        trainer.callbacks += [Summary(), Throughput(patch=self.model.cfg.patch)]
         return trainer
 
     def after_fit(self) -> None:
@@ -81,6 +99,7 @@ class PretrainCLI(LightningCLI):
 
 
 def main(args: list[str] | None = None) -> None:
+    quiet()
     if args is None:                     # LightningCLI warns when it gets both args and sys.argv
         sys.argv[1:] = with_bases(sys.argv[1:])
     try:

@@ -51,6 +51,9 @@ class Throughput(ThroughputMonitor):
     def on_train_batch_start(self, trainer, pl_module, batch: Any, batch_idx: int) -> None:
         if getattr(pl_module, "flops_per_batch", None) is None:
             pl_module.flops_per_batch = step_flops(pl_module.net, batch)
+            if trainer.is_global_zero:
+                print(f"one training step: {pl_module.flops_per_batch / 1e9:.1f} GFLOP (forward + backward of "
+                      f"this batch of {batch_size(batch)})", flush=True)
 
     def _compute(self, trainer, iter_num: int | None = None) -> None:
         if not trainer._logger_connector.should_update_logs or trainer.state.stage.value != "train":

@@ -47,7 +47,8 @@ def find_root(root: str | Path) -> Path:
         if (candidate / "train-split.txt").is_file():
             return candidate
     raise DataError(f"no ARC dataset under {root}: expected {root}/train-split.txt (or "
-                    f"{root}/suction-based/data/train-split.txt) beside color-input/ and label/")
+                    f"{root}/suction-based/data/train-split.txt) beside color-input/ and label/; "
+                    f"the embedded proxy is made by `dvc repro proxy-grasp`")
 
 
 def read_split(path: Path) -> list[str]:

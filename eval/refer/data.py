@@ -84,7 +84,8 @@ def parse_record(sid: str, rec, where: str) -> Expression:
 def read_split(root: Path, split: str) -> list[Expression]:
     path = root / f"{split}_expressions.json"
     if not path.is_file():
-        raise DataError(f"missing {path} (OCID-Ref's {split} annotations)")
+        raise DataError(f"missing {path} (OCID-Ref's {split} annotations; the embedded proxy is made by "
+                        f"`dvc repro proxy-refer`)")
     try:
         raw = json.loads(path.read_text())
     except json.JSONDecodeError as e:

@@ -74,7 +74,7 @@ WORD = re.compile(r"[a-z]+")
 def caption_stats(clips: Path, refer: Path) -> dict:
     """What the pretraining captions say: clips and distinct captions per scene family, and how many of
     the refer proxy's expression words they use (the words a grounded caption can teach)."""
-    from pipeline.sample.grounded import MOTIONS
+    from pipeline.sample.captions import MOTIONS
     grounded = {t for ts in MOTIONS.values() for t in ts}
     captions = {"grounded": [], "metaworld": []}
     for split in ("train", "validation"):

@@ -279,7 +279,6 @@ def fill(template: str, placeholders: list[str]) -> str:
 
 def templates(task: str) -> list[str]:
     """Every template a clip of `task` may be captioned with (Meta-World or grounded tabletop)."""
-    from .grounded import MOTIONS
     return list(MOTIONS[task]) if task in MOTIONS else [v["template"] for v in CAPTIONS[task]]
 
 
@@ -295,3 +294,33 @@ def choose(task: str, direction: str | None, rng: np.random.Generator) -> tuple[
     variant = variants[int(rng.integers(len(variants)))]
     wordings = variant["placeholders"]
     return variant["template"], list(wordings[int(rng.integers(len(wordings)))])
+
+
+#: The grounded tabletop motions (pipeline/sample/grounded.py) -> their Sth-Sth-style templates; the
+#: first slot is the moved object, the second its landmark.
+MOTIONS: dict[str, tuple[str, ...]] = {
+    "table-push-left": ("Pushing [something] to the left of [something]",
+                        "Moving [something] so it is on the left of [something]"),
+    "table-push-right": ("Pushing [something] to the right of [something]",
+                         "Moving [something] so it is on the right of [something]"),
+    "table-push-together": ("Pushing [something] until it is touching [something]",
+                            "Moving [something] so it is in contact with [something]",
+                            "Sliding [something] until it is pressed against [something]"),
+    "table-pull-apart": ("Moving [something] away from [something]",
+                         "Pulling [something] away from [something] it was touching"),
+    "table-stack": ("Putting [something] on top of [something]",
+                    "Lifting [something] so it is stacked on [something]",
+                    "Placing [something] so it is resting on [something]"),
+    "table-unstack": ("Taking [something] off [something] that was supporting it",
+                      "Lifting [something] off [something] below it",
+                      "Removing [something] from on top of [something] under it"),
+    "table-push-front": ("Pulling [something] toward the camera until it is the closest object",
+                         "Moving [something] so it is the nearest one to you"),
+    "table-push-back": ("Pushing [something] to the back, farthest from the camera",
+                        "Pushing [something] away from you so it is at the back"),
+    "table-push-far-left": ("Pushing [something] to the far left", "Moving [something] so it is the leftmost object",
+                            "Pushing [something] furthest to the left"),
+    "table-push-far-right": ("Pushing [something] to the far right", "Moving [something] so it is the rightmost object",
+                             "Pushing [something] furthest to the right"),
+}
+WITH_LANDMARK = {m for m, ts in MOTIONS.items() if all(t.count("[something]") == 2 for t in ts)}

@@ -28,38 +28,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..proxies.expressions import PHRASINGS, SIZE_WORDS
+from .captions import MOTIONS, WITH_LANDMARK   # noqa: F401  (MOTIONS: this module's tasks, read by plan.py)
 from ..proxies.tabletop import COLOURS, SHAPES, SIZES, TABLE_RGB, Item
 from ..render import CameraRenderer, image_x
 
 import mujoco  # noqa: E402  (after render: it defaults MUJOCO_GL)
 
-#: motion -> Sth-Sth-style templates; the first slot is the moved object, the second its landmark.
-MOTIONS: dict[str, tuple[str, ...]] = {
-    "table-push-left": ("Pushing [something] to the left of [something]",
-                        "Moving [something] so it is on the left of [something]"),
-    "table-push-right": ("Pushing [something] to the right of [something]",
-                         "Moving [something] so it is on the right of [something]"),
-    "table-push-together": ("Pushing [something] until it is touching [something]",
-                            "Moving [something] so it is in contact with [something]",
-                            "Sliding [something] until it is pressed against [something]"),
-    "table-pull-apart": ("Moving [something] away from [something]",
-                         "Pulling [something] away from [something] it was touching"),
-    "table-stack": ("Putting [something] on top of [something]",
-                    "Lifting [something] so it is stacked on [something]",
-                    "Placing [something] so it is resting on [something]"),
-    "table-unstack": ("Taking [something] off [something] that was supporting it",
-                      "Lifting [something] off [something] below it",
-                      "Removing [something] from on top of [something] under it"),
-    "table-push-front": ("Pulling [something] toward the camera until it is the closest object",
-                         "Moving [something] so it is the nearest one to you"),
-    "table-push-back": ("Pushing [something] to the back, farthest from the camera",
-                        "Pushing [something] away from you so it is at the back"),
-    "table-push-far-left": ("Pushing [something] to the far left", "Moving [something] so it is the leftmost object",
-                            "Pushing [something] furthest to the left"),
-    "table-push-far-right": ("Pushing [something] to the far right", "Moving [something] so it is the rightmost object",
-                             "Pushing [something] furthest to the right"),
-}
-WITH_LANDMARK = {m for m, ts in MOTIONS.items() if all(t.count("[something]") == 2 for t in ts)}
 
 #: name -> (azimuth of the camera seen from the table centre, tilt off vertical, distance, fovy): degrees
 #: and metres. The refer proxy's camera is at azimuth -90, tilt 45; grasp's at -90 +- 25, tilt 20-50.
@@ -352,28 +326,14 @@ def _extreme(key, margin: float):
     return move
 
 
-def _near(sim, k, camera, width):
-    return sim.camera_distance(k, camera)
-
-
-def _far(sim, k, camera, width):
-    return -sim.camera_distance(k, camera)
-
-
-def _left(sim, k, camera, width):
-    return sim.image_x(k, camera, width) / width
-
-
-def _right(sim, k, camera, width):
-    return -sim.image_x(k, camera, width) / width
-
-
 _MOVES = {
     "table-push-left": _relative_x(-1), "table-push-right": _relative_x(+1),
     "table-push-together": _together(False), "table-pull-apart": _together(True),
     "table-stack": _stack(False), "table-unstack": _stack(True),
-    "table-push-front": _extreme(_near, DEPTH_MARGIN), "table-push-back": _extreme(_far, DEPTH_MARGIN),
-    "table-push-far-left": _extreme(_left, MARGIN), "table-push-far-right": _extreme(_right, MARGIN),
+    "table-push-front": _extreme(lambda sim, k, camera, width: sim.camera_distance(k, camera), DEPTH_MARGIN),
+    "table-push-back": _extreme(lambda sim, k, camera, width: -sim.camera_distance(k, camera), DEPTH_MARGIN),
+    "table-push-far-left": _extreme(lambda sim, k, camera, width: sim.image_x(k, camera, width) / width, MARGIN),
+    "table-push-far-right": _extreme(lambda sim, k, camera, width: -sim.image_x(k, camera, width) / width, MARGIN),
 }
 assert set(_MOVES) == set(MOTIONS)
 

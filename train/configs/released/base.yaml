@@ -1,4 +1,4 @@
-# `released` recipes: what produced the authors' released checkpoints (README "paper and released"):
+# `released` recipes: what produced the authors' released checkpoints (docs/training.md):
 # the reference code's frame rule, its v1 frame preprocessing, weight decay on every >= 2-D tensor and
 # its losses and masks (reference_compat), on the paper's scale. Each <model>.yaml is read over this file.
 # First point params.yaml at the real data (data.root, index.epochs: 400, embed.language: distilbert,
