@@ -82,11 +82,14 @@ def rows_block(results: Path = RESULTS, calibration: Path = CALIBRATION) -> list
 
 def stages_block(stages: Path = STAGES) -> list[str]:
     """Wall minutes per kind of stage of a fresh `dvc repro`, how busy the cores were, and the total."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from repro_stages import table
+    import importlib.util
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "repro_stages.py"     # a script, not a package
+    spec = importlib.util.spec_from_file_location("repro_stages", script)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
     run = json.loads(stages.read_text())
     return [f"{run['seconds'] / 60:.1f} min of `dvc repro` ({run['cpus']} cores busy {100 * run['cores_busy']:.0f} % of "
-            f"the time; {run['machine']}, installing not included):", "", table(run["stages"])]
+            f"the time; {run['machine']}, installing not included):", "", bench.table(run["stages"])]
 
 
 BLOCKS = {"results-table": results_block, "claims-table": claims_block, "rows-table": rows_block,
