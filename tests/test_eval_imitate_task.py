@@ -127,7 +127,9 @@ def test_language_blind_replaces_every_instruction(tmp_path, monkeypatch, accept
     f = _Recording(accepts_language)
     result = run(f, cfg, cache=tmp_path, log=lambda m: None)
     heard = f.heard if accepts_language else _Pathway.last.heard
-    assert len(heard) > 2 * 2 * cfg.max_keyframes and set(heard) == {""}      # training and rollouts alike
+    # training and rollouts alike: the featurizer hears every query; the pathway each distinct training
+    # sentence once (eval/features.py text_features) and then the rollouts' queries
+    assert len(heard) > (2 * 2 * cfg.max_keyframes if accepts_language else 1) and set(heard) == {""}
     episodes = [e for t in cfg.tasks for e in result["episodes"][t]["clean"]]
     assert {e["given"] for e in episodes} == {""}
     assert {e["instruction"] for e in episodes} <= set(load_instructions()[cfg.tasks[0]].heldout) | \
