@@ -40,7 +40,9 @@ def quiet() -> None:
     pytree API torch deprecates, and its eval-mode warning (the frozen language model is meant to
     be; train/summary.py warns, by name, about any other module in eval mode)."""
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
-        logging.getLogger(name).addFilter(_NoTip())
+        log = logging.getLogger(name)
+        if not any(isinstance(f, _NoTip) for f in log.filters):      # once, however often it is called
+            log.addFilter(_NoTip())
     warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)` is deprecated")
     warnings.filterwarnings("ignore", message=r"Found \d+ module\(s\) in eval mode at the start of training")
 
