@@ -19,8 +19,10 @@ stages:                  # --- data: clips, manifests, shards, training examples
     outs: ["${sample.out}"]
   ingest:                # manifests/clips.parquet: the usable clips, captioned; rejects.parquet: the others and why
     cmd: python -m pipeline ingest --root ${data.root} --manifests manifests --splits ${ingest.splits}
-      --min-frames ${ingest.min_frames} --workers ${workers}
+      --min-frames ${ingest.min_frames} --max-caption-chars ${ingest.max_caption_chars}
+      --val-fraction ${ingest.val_fraction} --confine ${ingest.confine} --workers ${workers}
     deps: ["${data.root}", pipeline/ingest.py, pipeline/probe.py, pipeline/video.py, pipeline/layout.py, pipeline/reasons.py,
+      pipeline/manifest_layout.py, pipeline/source.py, pipeline/frame_folder.py,
       pipeline/manifest.py, pipeline/parts.py, pipeline/progress.py, pipeline/__init__.py, pipeline/__main__.py,
       pipeline/errors.py, pipeline/io.py]
     params: [data.root, ingest]
@@ -30,8 +32,8 @@ stages:                  # --- data: clips, manifests, shards, training examples
       --quality ${decode.quality} --clips-per-shard ${decode.clips_per_shard} --threads ${decode.threads}
       --preprocess ${decode.preprocess} --crop-seed ${decode.crop_seed} --workers ${workers}
     deps: [manifests/clips.parquet, pipeline/decode.py, pipeline/frames.py, pipeline/tario.py, pipeline/video.py,
-      pipeline/reasons.py, pipeline/manifest.py, pipeline/parts.py, pipeline/progress.py, pipeline/__init__.py,
-      pipeline/__main__.py, pipeline/errors.py, pipeline/io.py]
+      pipeline/source.py, pipeline/frame_folder.py, pipeline/layout.py, pipeline/reasons.py, pipeline/manifest.py,
+      pipeline/parts.py, pipeline/progress.py, pipeline/__init__.py, pipeline/__main__.py, pipeline/errors.py, pipeline/io.py]
     params: [decode]
     # shards: kept and verified when a killed run resumes; hashed in dvc.lock, not cached (twice the disk)
     outs: [shards: {persist: true, cache: false}, manifests/frames.parquet, manifests/decode-rejects.parquet]

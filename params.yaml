@@ -14,6 +14,9 @@ sample:
 ingest:
   splits: train,validation  # the test split has no captions
   min_frames: 5             # a clip needs five distinct frames
+  max_caption_chars: 512    # longer captions are rejects (a paragraph or a path in the caption column)
+  val_fraction: 0.1         # generic manifests: rows without a split go to validation by a hash of the id
+  confine: false            # generic manifests: true rejects paths that leave the manifest's folder
 
 decode:
   resolution: 240           # v2: short side, then centre square crop (as the reference); v1: crop size

@@ -22,6 +22,12 @@ def _common(p: argparse.ArgumentParser, part: bool = True) -> None:
                        help="run only piece I (0-based) of N, e.g. as a SLURM array task")
 
 
+def _flag(value: str) -> bool:
+    if value.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"expected true or false, got {value!r}")
+    return value.lower() == "true"
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="stage", required=True)
@@ -51,14 +57,28 @@ def parser() -> argparse.ArgumentParser:
         _common(p, part=False)
 
     p = sub.add_parser("ingest", help="labels + probe every video -> clips.parquet, rejects.parquet")
-    p.add_argument("--root", type=Path, required=True, help="dataset root (20BN or reference layout)")
+    p.add_argument("--root", type=Path, required=True,
+                   help="dataset root: a Sth-Sth folder (20BN or reference layout), or a generic manifest "
+                        "(a .csv/.jsonl/.parquet file, or a folder holding manifest.csv|jsonl|parquet; docs/data.md)")
     p.add_argument("--manifests", type=Path, required=True,
                    help="manifests folder to write clips.parquet and rejects.parquet to")
     p.add_argument("--splits", default="train,validation", help="comma-separated splits to ingest")
     p.add_argument("--min-frames", type=int, default=5,
                    help="reject videos with fewer decodable frames (default %(default)s)")
     p.add_argument("--strict", action="store_true", help="exit with code 3 if any clip is rejected")
+    p.add_argument("--val-fraction", type=float, default=0.1,
+                   help="generic manifests: the share of rows without a split that a hash of the id sends to "
+                        "validation (default %(default)s)")
+    p.add_argument("--confine", nargs="?", const="true", default="false", type=_flag, metavar="true|false",
+                   help="generic manifests: reject paths that leave the manifest's folder (default false)")
+    p.add_argument("--max-caption-chars", type=int, default=512,
+                   help="reject longer captions (default %(default)s)")
     _common(p)
+
+    p = sub.add_parser("to-manifest", help="a Sth-Sth folder as a generic CSV manifest (path, caption, id, split)")
+    p.add_argument("--root", type=Path, required=True, help="a Sth-Sth dataset folder (20BN or reference layout)")
+    p.add_argument("--out", type=Path, required=True, help="the .csv to write; paths are relative to its folder")
+    p.add_argument("--splits", default="train,validation", help="comma-separated splits to list")
 
     p = sub.add_parser("decode", help="accepted clips -> JPEG frame shards + frames.parquet")
     p.add_argument("--root", type=Path, required=True, help="dataset root the clips were ingested from")
@@ -130,7 +150,11 @@ def run(a: argparse.Namespace) -> None:
         from .ingest import ingest
         from .parts import Part
         ingest(a.root, a.manifests, tuple(s for s in a.splits.split(",") if s), a.min_frames, a.workers,
-               Part.parse(a.part), a.strict)
+               Part.parse(a.part), a.strict, a.val_fraction, a.confine, a.max_caption_chars)
+    elif a.stage == "to-manifest":
+        from .to_manifest import to_manifest
+        n = to_manifest(a.root, a.out, tuple(s for s in a.splits.split(",") if s))
+        print(f"to-manifest: {n} clips of {a.root} -> {a.out}")
     elif a.stage == "decode":
         from .decode import DecodeConfig, decode
         from .parts import Part

@@ -36,8 +36,10 @@ from .manifest import (FRAMES, REJECTS, clips_path, decode_rejects_path, frames_
 from .parts import Part, parallel_map
 from .progress import progress
 from .reasons import Reason
+from .layout import clip_root
+from .source import clip_frames, source_frames
 from .tario import TarWriter
-from .video import VideoError, iter_frames
+from .video import VideoError
 
 FORMAT_VERSION = 1
 SHARD_RE = re.compile(r"^frames-(\d{6})\.(tar|parquet)$")
@@ -88,9 +90,14 @@ def fingerprint_params(cfg: DecodeConfig) -> dict:
 
 
 def fingerprint(cfg: DecodeConfig, clips: list[dict]) -> str:
-    keys = [(c["id"], c["sha256"], c["n_frames"], c["split"], c["label"]) for c in clips]
+    keys = [(c["id"], c["sha256"], c["n_frames"], c["split"], c["label"], *_cut_key(c)) for c in clips]
     blob = json.dumps([FORMAT_VERSION, fingerprint_params(cfg), keys], sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()
+
+
+def _cut_key(c: dict) -> tuple:
+    """A generic manifest's clip: where in its source it starts (Sth-Sth clips have no such column)."""
+    return (c["first_frame"],) if c.get("first_frame") is not None else ()
 
 
 def preprocess_record(cfg: DecodeConfig) -> dict | None:
@@ -109,6 +116,8 @@ def clip_metadata(c: dict, cfg: DecodeConfig) -> bytes:
     meta = {k: c[k] for k in ("id", "split", "label", "template", "placeholders", "class_id", "n_frames",
                               "fps", "width", "height", "sha256")}
     meta["source"] = {"width": meta.pop("width"), "height": meta.pop("height"), "sha256": meta.pop("sha256")}
+    if _cut_key(c):
+        meta["source"].update(path=c["path"], first_frame=c["first_frame"])
     meta.update(resolution=cfg.resolution, quality=cfg.quality)
     if (crop := clip_crop(c, cfg)) is not None:     # v2 JSON keeps its pre-v1 bytes
         meta.update(preprocess_record(cfg), crop={"top": crop[0], "left": crop[1], "size": cfg.resolution})
@@ -121,7 +130,10 @@ def _write_clip(tar: TarWriter, c: dict, root: Path, cfg: DecodeConfig) -> list[
         encode = partial(transform, resolution=cfg.resolution, quality=cfg.quality)
     else:
         encode = partial(transform_v1, crop=cfg.resolution, offset=crop, quality=cfg.quality)
-    for i, (_, frame) in enumerate(iter_frames(root / c["path"], cfg.threads)):
+    path = root / c["path"]          # a Sth-Sth clip is decoded to its end, so late damage still rejects it
+    frames = clip_frames(path, *_cut_key(c), c["n_frames"], cfg.threads, c["fps"]) if _cut_key(c) else \
+        source_frames(path, cfg.threads)
+    for i, (_, frame) in enumerate(frames):
         m = tar.add(f"{c['id']}.{i:06d}.jpg", encode(frame))
         rows.append({"id": c["id"], "frame": i, "member": m.name, "offset": m.offset, "size": m.size,
                      "crc32": m.crc32})
@@ -196,7 +208,7 @@ def _job(job: tuple[int, list[dict]], root: Path, shards: Path, cfg: DecodeConfi
 
 def decode(root: Path, manifests: Path, shards: Path, cfg: DecodeConfig = DecodeConfig(),
            workers: int = 1, part: Part = Part()) -> DecodeResult:
-    root, manifests, shards = Path(root), Path(manifests), Path(shards)
+    root, manifests, shards = clip_root(root), Path(manifests), Path(shards)
     clips = read_parquet(clips_path(manifests))
     jobs = list(enumerate(plan(clips, cfg.clips_per_shard)))
     shards.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,7 @@ CLIPS = pa.schema([
     ("height", pa.int32()), ("duration_s", pa.float64()), ("codec", pa.string()),
     ("size_bytes", pa.int64()), ("sha256", pa.string()),
 ])
+CLIPS_CUT = CLIPS.append(pa.field("first_frame", pa.int32()))   # generic manifests: a cut's first source frame
 REJECTS = pa.schema([
     ("row", pa.int64()), ("id", pa.string()), ("split", pa.string()), ("path", pa.string()),
     ("stage", pa.string()), ("reason", pa.string()), ("message", pa.string()),

@@ -15,8 +15,13 @@ def pytest_addoption(parser):
     parser.addoption("--all", action="store_true", help="also run the tests marked `slow`: what CI runs")
 
 
+FIRST = ("test_dvc.py",)   # the tiny pipeline, minutes on one worker: started first, the others share the rest
+
+
 def pytest_collection_modifyitems(config, items):
-    """The default tier: every test not marked `slow`; `--all`: every test."""
+    """The default tier: every test not marked `slow`; `--all`: every test. The files in FIRST come first,
+    so pytest-xdist (`--dist loadfile` hands files out in this order) starts the longest one at once."""
+    items.sort(key=lambda item: item.path.name not in FIRST)      # stable: the rest keep their order
     if config.getoption("--all"):
         return
     slow = [item for item in items if item.get_closest_marker("slow")]

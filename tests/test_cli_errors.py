@@ -29,7 +29,7 @@ def cases(tmp, built, export):
     _, m, s = built
     missing = tmp / "nonexistent"
     return {
-        "ingest: no dataset": (["pipeline", "ingest", "--root", str(missing), "--manifests", str(tmp / "m")], "is not a directory"),
+        "ingest: no dataset": (["pipeline", "ingest", "--root", str(missing), "--manifests", str(tmp / "m")], "does not exist"),
         "decode: no manifests": (["pipeline", "decode", "--root", str(missing), "--manifests", str(missing),
                                   "--shards", str(tmp / "s")], "clips.parquet"),
         "index: no manifests": (["pipeline", "index", "--manifests", str(missing), "--epochs", "1", "--seed", "0"],

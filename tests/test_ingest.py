@@ -98,7 +98,7 @@ def test_strict_exit_code_and_messages(bad_dataset, tmp_path):
     p = run("--root", str(root), "--manifests", str(tmp_path / "m3"))
     assert p.returncode == 0
     p = run("--root", str(tmp_path / "nowhere"), "--manifests", str(tmp_path / "m4"))
-    assert p.returncode == 2 and "is not a directory" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 2 and "does not exist" in p.stderr and "Traceback" not in p.stderr
     p = run("--root", str(root), "--manifests", str(tmp_path / "m4"), "--part", "3/2")
     assert p.returncode == 2 and "--part 3/2" in p.stderr
 

@@ -50,10 +50,14 @@ def test_templates_match_with_or_without_brackets():
 
 
 def test_layout_errors_are_clear(tmp_path):
-    with pytest.raises(L.LayoutError, match="not a directory"):
+    with pytest.raises(L.LayoutError, match="does not exist"):
         L.detect(tmp_path / "missing")
-    with pytest.raises(L.LayoutError, match="neither Sth-Sth layout"):
+    with pytest.raises(L.LayoutError, match="holds no known layout.*manifest.csv"):
         L.detect(tmp_path)
+    (tmp_path / "labels.txt").write_text("x")
+    with pytest.raises(L.LayoutError, match="labels.txt: a manifest must be one of .csv, .jsonl, .parquet"):
+        L.detect(tmp_path / "labels.txt")
+    (tmp_path / "labels.txt").unlink()
     make_dataset(tmp_path, n_train=1, n_val=0, n_test=0)
     (tmp_path / "something-something-v2-validation.json").unlink()
     with pytest.raises(L.LayoutError, match="no label file for split"):

@@ -25,7 +25,9 @@ fractions, not percentages.
 `python -m eval control --model M` (label the numbers "Meta-World v3 proxy"): the paper profile's
 5 tasks x 2 cameras x 3 demo counts x 3 seeds take days per model on a CPU; `--profile sample` runs
 in minutes. `--env kitchen` is gymnasium-robotics' FrankaKitchen-v1 (tasks such as microwave, cameras
-default/left_cap/right_cap) from user-supplied demos. Writes metrics.json (`success`, `final_success`:
+default/left_cap/right_cap) from user-supplied demos; `--env dmc:DOMAIN-TASK` a DeepMind Control task
+(`eval.control.dmc`: its own camera, analytic experts, scored by `return` and `final_return`, the
+normalised episode return, with the demos' own `demo_return` beside them). Writes metrics.json (`success`, `final_success`:
 {"mean", "ci95", "n"}), details.json (every run's curve, the config), items.json (per-episode
 successes for paired comparisons) and timings.json; exit status 2 on missing simulators or unusable demos.
 """
@@ -45,11 +47,12 @@ import torch.nn.functional as F
 
 from .. import stats
 from ..command import Command, UsageError
-from ..driver import RunOptions, begin, finish, log, resolve
+from ..driver import RunOptions, begin, default_out, finish, log, resolve
 from ..features import FeatureTable, cache_root
 from ..fit import random_batches, steps
 from ..seeds import map_seeds
 from .demos import DEFAULT_TASKS, load_demos, write_demos
+from .dmc import env_named, is_dmc
 from .envs import make_env
 from .inputs import ORACLE, frame_input
 from .policy import BCPolicy
@@ -58,7 +61,7 @@ from .rollout import evaluate, held_out_seeds
 
 @dataclass
 class ControlConfig:
-    env: Literal["metaworld", "kitchen"] = "metaworld"   # Meta-World v3, or FrankaKitchen-v1 (user-supplied demos)
+    env: str = "metaworld"            # metaworld (Meta-World v3), kitchen (FrankaKitchen-v1, user-supplied demos) or dmc:DOMAIN-TASK (DeepMind Control, e.g. dmc:reacher-easy)
     tasks: tuple[str, ...] = DEFAULT_TASKS               # tasks to run (paper: R3M's five Meta-World tasks)
     cameras: tuple[str, ...] = ("corner", "corner4")     # cameras, left and right as R3M's *_cap2 pair
     demos_per_task: tuple[int, ...] = (5, 10, 25)        # demo counts, one run each (paper: 5 10 25)
@@ -88,25 +91,41 @@ def demo_root(cfg: ControlConfig, demos: str | Path | None, cache=None) -> Path:
     """`demos`, or a cache folder named by everything the generated demos depend on."""
     if demos is not None:
         return Path(demos)
-    return cache_root(cache) / "control-demos" / f"{cfg.env}-{cfg.resolution}px-h{cfg.horizon}-seed{cfg.demo_seed}"
+    env = cfg.env.replace(":", "-")
+    return cache_root(cache) / "control-demos" / f"{env}-{cfg.resolution}px-h{cfg.horizon}-seed{cfg.demo_seed}"
 
 
 def prepare_demos(cfg: ControlConfig, root: Path, task: str, camera: str, log=print) -> list[dict]:
-    """The first max(n) demos of `task` from `camera`, generated (Meta-World) if the file is missing."""
+    """The first max(n) demos of `task` from `camera`, generated (Meta-World, DMC) if the file is missing."""
     path = root / camera / f"{task}.pickle"
     n = max(cfg.demos_per_task)
     if not path.is_file():
-        if cfg.env != "metaworld":
-            raise FileNotFoundError(f"{path}: {cfg.env} has no scripted experts; supply R3M-format demo "
+        make = demo_maker(cfg, task)
+        if make is None:
+            raise FileNotFoundError(f"{path}: {cfg.env} has no scripted expert here; supply R3M-format demo "
                                     f"pickles as <demos>/<camera>/<task>.pickle with --demos")
         log(f"control: generating {n} {task} demos from {camera} into {root}")
-        write_demos(root, task, n, [camera], cfg.demo_seed, resolution=cfg.resolution, horizon=cfg.horizon)
+        make(root, task, n, camera)
     paths = load_demos(path, n)
     size = paths[0]["images"].shape[1:3]
     if size != (cfg.resolution, cfg.resolution):
         raise ValueError(f"{path}: images are {size[1]}x{size[0]}, but rollouts render "
                          f"{cfg.resolution}x{cfg.resolution}; pass --resolution {size[0]} or other demos")
     return paths
+
+
+def demo_maker(cfg: ControlConfig, task: str) -> Callable | None:
+    """(root, task, n, camera) -> writes the expert's demos, or None where `task` has no expert here."""
+    from .dmc import is_dmc
+    if cfg.env == "metaworld":
+        return lambda root, task, n, camera: write_demos(root, task, n, [camera], cfg.demo_seed,
+                                                         resolution=cfg.resolution, horizon=cfg.horizon)
+    if is_dmc(cfg.env):
+        from .dmc.demos import has_expert, write_demos as write_dmc_demos
+        if has_expert(task):
+            return lambda root, task, n, camera: write_dmc_demos(root, task, n, cfg.demo_seed, cfg.resolution,
+                                                                 cfg.horizon)
+    return None
 
 
 def train_run(frames, envs: list, table, proprio: torch.Tensor, actions: torch.Tensor, n_frames: int,
@@ -119,6 +138,7 @@ def train_run(frames, envs: list, table, proprio: torch.Tensor, actions: torch.T
     batches = random_batches(n_frames, cfg.batch_size, cfg.steps, torch.Generator().manual_seed(seed))
     loss_of = lambda ids: F.mse_loss(policy(table.batch(ids)[0], proprio[ids]), actions[ids])  # noqa: E731
     seeds = held_out_seeds(cfg.episodes, seed, exclude)
+    metric = envs[0].metric
     curve, losses, t_train, t0 = [], [], 0.0, time.perf_counter()
     for step, loss in enumerate(steps(policy, opt, batches, loss_of), 1):
         losses.append(loss)
@@ -126,11 +146,11 @@ def train_run(frames, envs: list, table, proprio: torch.Tensor, actions: torch.T
             t_train += time.perf_counter() - t0
             result = evaluate(envs, frames, policy, seeds, cfg.horizon)
             curve.append({"step": step, "train_loss": statistics.fmean(losses), **result})
-            log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, success {result['success']:.2f}, "
+            log(f"    step {step}: loss {curve[-1]['train_loss']:.4f}, {metric} {result[metric]:.2f}, "
                 f"{result['seconds']:.1f} s")
             losses, t0 = [], time.perf_counter()
-    best = max(range(len(curve)), key=lambda i: curve[i]["success"])    # the first of equal ones
-    return {"max_success": curve[best]["success"], "final_success": curve[-1]["success"],
+    best = max(range(len(curve)), key=lambda i: curve[i][metric])    # the first of equal ones
+    return {f"max_{metric}": curve[best][metric], f"final_{metric}": curve[-1][metric],
             "best_step": curve[best]["step"], "evaluation_seeds": seeds, "curve": curve,
             "seconds": {"train": round(t_train, 2), "evaluate": round(sum(e["seconds"] for e in curve), 2)}}
 
@@ -213,7 +233,8 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                 tables.append({"task": task, "camera": camera, "language": frames.language,
                                "frames": int(ends[-1]), "feature_cache": cache_file,
                                "feature_cache_hit": hit, "tokens": list(table.tokens.shape),
-                               "seconds": {"demos": round(t1 - t0, 2), "features": round(t2 - t1, 2)}})
+                               "seconds": {"demos": round(t1 - t0, 2), "features": round(t2 - t1, 2)},
+                               **demo_score(env, paths, log)})
                 log(f"control: {task} / {camera}: {len(paths)} demos, {ends[-1]} frames, features "
                     f"{tuple(table.tokens.shape)} ({'cached' if hit else 'computed'})")
                 todo = [(n, seed) for n in cfg.demos_per_task for seed in cfg.seeds]
@@ -235,15 +256,27 @@ def run(model, cfg: ControlConfig | None = None, demos: str | Path | None = None
                 for e in envs:
                     e.close()
     languages = {t["language"] for t in tables}
+    metric = env.metric
     return {"task": "control", "env": cfg.env, "model": getattr(model, "name", model),
             "featurizer": getattr(model, "identity", model), "config": asdict(cfg), "demos": str(root),
             "language": "task-instruction" if languages - {None} else None,
-            "runs": runs, "features": tables, "summary": summarize(runs), "items": items(runs),
+            "runs": runs, "features": tables, "summary": summarize(runs, metric), "items": items(runs, metric),
             "seconds": {"total": round(time.perf_counter() - start, 2)}}
 
 
-def items(runs: list[dict]) -> dict:
-    """Per-episode successes [seeds, groups] of each seed's best and last evaluation; a group is one
+def demo_score(env, paths: list[dict], log=print) -> dict:
+    """{"demo_return": the demos' own return over demos} where the env scores returns (the expert's
+    score, printed beside the policy's), else {} (Meta-World's demos all succeed by construction)."""
+    if env.metric != "return":
+        return {}
+    from .dmc.demos import returns, score
+    summary = score(returns(paths))
+    log(f"control: the demos' own return {summary['mean']} {summary['ci95']} (n = {summary['n']} demos)")
+    return {"demo_return": summary}
+
+
+def items(runs: list[dict], metric: str = "success") -> dict:
+    """Per-episode values of `metric` [seeds, groups] of each seed's best and last evaluation; a group is one
     (task, camera, demo count, held-out episode index), in the same order for every model. Episode j
     of seed s is the same for every model, not for every seed (`design`: nested)."""
     settings = list(dict.fromkeys((r["task"], r["camera"], r["n_demos"]) for r in runs))
@@ -251,19 +284,19 @@ def items(runs: list[dict]) -> dict:
     by = {(r["task"], r["camera"], r["n_demos"], r["seed"]): r for r in runs}
 
     def values(pick) -> list[list[float]]:
-        return [[float(e["success"]) for t in settings for e in pick(by[(*t, s)])["episodes"]] for s in seeds]
+        return [[float(e[metric]) for t in settings for e in pick(by[(*t, s)])["episodes"]] for s in seeds]
 
     def best(r):
         return next(e for e in r["curve"] if e["step"] == r["best_step"])
 
     groups = [f"{t}/{c}/{n}/{j}" for t, c, n in settings for j in range(len(by[(t, c, n, seeds[0])]["curve"][0]["episodes"]))]
     return {"groups": groups, "seeds": seeds, "design": "nested",     # episode j differs by seed (rollout.py)
-            "metrics": {"success": {"values": values(best)}, "final_success": {"values": values(lambda r: r["curve"][-1])}}}
+            "metrics": {metric: {"values": values(best)}, f"final_{metric}": {"values": values(lambda r: r["curve"][-1])}}}
 
 
-def summarize(runs: list[dict]) -> dict:
+def summarize(runs: list[dict], metric: str = "success") -> dict:
     """Means of each run's numbers: overall, per task, per demo count."""
-    keys = ("max_success", "final_success")
+    keys = (f"max_{metric}", f"final_{metric}")
 
     def mean(rs):
         return {k: statistics.fmean(r[k] for r in rs) for k in keys}
@@ -289,7 +322,21 @@ def main(opts: ControlOptions, cfg: ControlConfig) -> int:
     result["profile"] = opts.profile
     items_ = result.pop("items")
     result["metrics"] = metrics = {name: stats.summarize_nested(m["values"]) for name, m in items_["metrics"].items()}
-    return finish(result, opts.out or Path("results/eval/control") / str(result["model"]), metrics, items_)
+    if is_dmc(cfg.env):                              # the expert's score beside the policy's
+        metrics["demo_return"] = result["features"][0]["demo_return"]
+        out = opts.out or default_out(f"control-dmc/{cfg.tasks[0]}", str(result["model"]))
+    else:
+        out = opts.out or Path("results/eval/control") / str(result["model"])
+    return finish(result, out, metrics, items_)
 
 
-COMMAND = Command(__doc__, (ControlOptions, ControlConfig), main)
+def options(argv: list[str]) -> tuple[tuple[type, ...], tuple[str, ...]]:
+    """ControlConfig, or for `--env dmc:...` `DMCControlConfig` (the task and camera from the env string)."""
+    env = env_named(argv)
+    if env is not None and is_dmc(env):
+        from .dmc.config import DMCControlConfig
+        return (ControlOptions, DMCControlConfig), ()
+    return (ControlOptions, ControlConfig), ()
+
+
+COMMAND = Command(__doc__, (ControlOptions, ControlConfig), main, choose=options)

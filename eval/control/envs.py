@@ -13,6 +13,11 @@ state, which the oracle uses as features).
   Success = the subtask within the env's threshold at this step. gymnasium-robotics is optional.
   Observations are copied (the env hands out one shared buffer), and shadows, multisampling and
   reflections are off before the first render (0.59 s -> 0.04 s a 128 px frame in software GL).
+- ``dmc:DOMAIN-TASK``: a DeepMind Control Suite task (`eval.control.dmc`), scored by ``return``
+  rather than success; dm-control is optional.
+
+Each env's ``metric`` names what ``step`` returns beside the observation and what an episode scores:
+``success`` (the task's flag at this step) or ``return`` (this step's reward, in [0, 1]).
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ class EnvUnavailable(RuntimeError):
 
 
 class MetaWorldEnv:
+    metric = "success"
     proprio_dim = 4                       # hand xyz + gripper
 
     def __init__(self, task: str, camera: str, resolution: int):
@@ -58,6 +64,7 @@ class MetaWorldEnv:
 
 
 class KitchenEnv:
+    metric = "success"
     proprio_dim = 9                       # 7 arm joints + 2 fingers, as R3M's kitchen runs
     max_horizon = 280
 
@@ -103,6 +110,10 @@ ENVS = {"metaworld": MetaWorldEnv, "kitchen": KitchenEnv}
 
 
 def make_env(kind: str, task: str, camera: str, resolution: int):
+    from .dmc import is_dmc
+    if is_dmc(kind):
+        from .dmc.env import DMCEnv
+        return DMCEnv(task, camera, resolution)
     if kind not in ENVS:
-        raise ValueError(f"unknown env {kind!r}; choose from {sorted(ENVS)}")
+        raise ValueError(f"--env {kind}: unknown env; choose from {', '.join(sorted(ENVS))} or dmc:DOMAIN-TASK")
     return ENVS[kind](task, camera, resolution)

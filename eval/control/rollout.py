@@ -8,8 +8,10 @@ same episodes, so its curve moves only with the policy (R3M shifts its 50 seeds 
 
 An episode succeeds when Meta-World's ``success`` flag first fires within the horizon, and it ends
 `TAIL_STEPS` later, the rule the demos are cut by (`demos.py`), so a policy is scored on what its
-training data showed. (R3M's code instead reads the flag at the horizon's last step.) Actions are the
-policy's mean action, clipped to [-1, 1] as the demos' were.
+training data showed. (R3M's code instead reads the flag at the horizon's last step.) Envs whose
+``metric`` is ``return`` (DMC: no success flag) run the whole horizon and score the sum of their
+step rewards over the horizon. Actions are the policy's mean action, clipped to [-1, 1] as the
+demos' were.
 """
 from __future__ import annotations
 
@@ -50,7 +52,8 @@ def rollouts(envs: list, frames, policy, env_seeds: list[int], horizon: int) -> 
 def _wave(envs: list, frames, policy, env_seeds: list[int], horizon: int) -> list[dict]:
     obs = [env.reset(s) for env, s in zip(envs, env_seeds)]
     n = len(envs)
-    first, t, start = [None] * n, [0] * n, [None] * n
+    first, t, start, total = [None] * n, [0] * n, [None] * n, [0.0] * n
+    returns = envs[0].metric == "return"
 
     def running(i: int) -> bool:
         return t[i] < (horizon if first[i] is None else min(horizon, first[i] + TAIL_STEPS))
@@ -64,21 +67,27 @@ def _wave(envs: list, frames, policy, env_seeds: list[int], horizon: int) -> lis
         proprio = torch.as_tensor(np.stack([obs[i][:envs[i].proprio_dim] for i in live]), dtype=torch.float32)
         actions = policy(vis, proprio).numpy().astype(np.float32)
         for i, action in zip(live, actions):
-            obs[i], success = envs[i].step(np.clip(action, -1.0, 1.0))
+            obs[i], outcome = envs[i].step(np.clip(action, -1.0, 1.0))
             t[i] += 1
-            if success and first[i] is None:
+            if returns:
+                total[i] += outcome
+            elif outcome and first[i] is None:
                 first[i] = t[i]
         live = [i for i in live if running(i)]
+    if returns:
+        return [{"seed": s, "return": total[i] / horizon, "steps": t[i]} for i, s in enumerate(env_seeds)]
     return [{"seed": s, "success": first[i] is not None, "first_success_step": first[i], "steps": t[i]}
             for i, s in enumerate(env_seeds)]
 
 
 def evaluate(envs: list, frames, policy, seeds: list[int], horizon: int) -> dict:
-    """Success rates over `seeds` (policy left in eval mode; the caller switches it back)."""
+    """The mean of the envs' metric (success rate, or return) over `seeds` (policy left in eval mode;
+    the caller switches it back)."""
     policy.eval()
     start = time.perf_counter()
     episodes = rollouts(envs, frames, policy, seeds, horizon)
     seconds = time.perf_counter() - start
-    return {"success": float(np.mean([e["success"] for e in episodes])),
+    metric = envs[0].metric
+    return {metric: float(np.mean([e[metric] for e in episodes])),
             "seconds": round(seconds, 2), "ms_per_step": round(1000 * seconds / sum(e["steps"] for e in episodes), 2),
             "episodes": episodes}

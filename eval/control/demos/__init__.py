@@ -151,11 +151,12 @@ def write_demos(root: str | os.PathLike, task: str, n: int, cameras: Sequence[st
     """`generate_demos` written as ``<root>/<camera>/<task>.pickle``, one camera in memory at a time."""
     written = {}
     for camera, paths in _camera_paths(task, n, cameras, seed, resolution, horizon, tail):
-        written[camera] = _write_atomic(Path(root) / camera / f"{task}.pickle", paths)
+        written[camera] = write_paths(Path(root) / camera / f"{task}.pickle", paths)
     return written
 
 
-def _write_atomic(target: Path, paths: list[dict]) -> Path:
+def write_paths(target: Path, paths: list[dict]) -> Path:
+    """Demo paths as one pickle at `target`, written atomically (a fixed protocol: the same bytes each time)."""
     with atomic_output(target) as tmp, open(tmp, "wb") as f:
         pickle.dump(paths, f, protocol=PICKLE_PROTOCOL)
     return target
