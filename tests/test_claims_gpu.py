@@ -129,6 +129,7 @@ def _claims_like(root: Path, n: int) -> Path:
     return root
 
 
+@pytest.mark.slow       # ingest + tokenize of a packed subset: ~12 s
 def test_pack_takes_a_spread_subset_and_refuses_what_would_not_travel(built, tmp_path):
     pack = _module("pack")
     src = _claims_like(tmp_path / "src", 10)

@@ -75,7 +75,7 @@ def tiny_repro(tmp_path_factory, request) -> tuple[Path, str, subprocess.Popen |
                calibrate__seeds=1, calibrate__noise="1",   # oracle and random reused from the baseline runs
                episodic__blind="v-gen",
                episodic__control_args="--tasks button-press-topdown --demos-per-task 2 --steps 20 "
-                                      "--eval-every 20 --episodes 1 --horizon 40 --resolution 64 --seeds 0 1",
+                                      "--eval-every 20 --episodes 1 --resolution 64 --seeds 0 1",
                episodic__imitate_args="--tasks drawer-open drawer-close --demos-per-task 2 --episodes 1 "
                                       "--steps 20 --max-keyframes 2 --resolution 64 --seeds 0 1",
                intent__models="runs/v-gen/export,oracle,random,time")

@@ -124,7 +124,7 @@ def plugin(tmp_path, monkeypatch):
     sys.modules.pop("dmcplug", None)
 
 
-@pytest.mark.parametrize("model", ["random", "oracle", "pixels", "plugin"])
+@pytest.mark.parametrize("model", ["random", "oracle", pytest.param("pixels", marks=pytest.mark.slow), "plugin"])
 def test_cli_end_to_end_reports_intervals_and_the_demos_return(model, tmp_path, capsys, request):
     spec = request.getfixturevalue("plugin") if model == "plugin" else model
     out = tmp_path / "out"

@@ -52,8 +52,9 @@ def test_featurizer_contract(name):
         assert not torch.allclose(enc.tokens, other.tokens)
 
 
-# one language backbone and one vision-only one in the default tier; every other adapter in the slow tier
-@pytest.mark.parametrize("name", [n if n in ("v-cond", "r-mvp") else pytest.param(n, marks=pytest.mark.slow)
+# one language backbone in the default tier (a vision-only one, r-mvp, runs refer there too:
+# test_pathway_text_is_computed_once_for_every_vision_only_backbone); every other adapter in the slow tier
+@pytest.mark.parametrize("name", [n if n == "v-cond" else pytest.param(n, marks=pytest.mark.slow)
                                   for n in MODELS])
 def test_every_adapter_trains_both_heads_end_to_end(name, datasets, tmp_path):
     arc_root, ocid_root = datasets

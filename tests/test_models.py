@@ -179,6 +179,7 @@ def test_training_loss_equals_the_full_padding_computation(name):
         assert torch.allclose(out["lm"], lm, atol=1e-5)
 
 
+@pytest.mark.slow       # torch.compile of every block: about a minute on 2 cores
 def test_compiled_blocks_train_to_the_same_loss():
     torch.manual_seed(0)
     m = models.build(cfg("v-gen"))

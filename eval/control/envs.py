@@ -26,12 +26,11 @@ import numpy as np
 from pipeline.sample.rollout import TaskSim
 
 from .demos import reset_episode
+from .unavailable import EnvUnavailable  # noqa: F401  (re-exported: `eval.control.envs.EnvUnavailable`)
 
 KITCHEN_INSTALL = "pip install gymnasium-robotics==1.4.2"
 
 
-class EnvUnavailable(RuntimeError):
-    """The simulator this evaluation needs is not installed."""
 
 
 class MetaWorldEnv:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ...command import UsageError
-from ..bc import ControlConfig
+from ..config import ControlConfig
 from . import CAMERA, is_dmc, task_of
 
 FROM_ENV = {"option": False}

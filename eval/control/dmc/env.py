@@ -18,7 +18,7 @@ import atexit
 
 import numpy as np
 
-from ..envs import EnvUnavailable
+from ..unavailable import EnvUnavailable
 from . import ACTION_REPEAT, CAMERA_ID, EPISODE_STEPS, INSTALL, domain_and_task
 
 
