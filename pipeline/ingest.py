@@ -48,7 +48,7 @@ def _probe_record(rec: L.Record, root: Path, video_dir: Path | None, min_frames:
         try:
             p = probe(path, min_frames, rec.cut, rec.fps, rec.listed_frames)
         except VideoError as e:
-            rec.reason, rec.message = e.reason, str(e)
+            rec.reason, rec.message = e.reason, (f"{rec.where}: {e}" if rec.where else str(e))
         else:
             row.update(label=rec.label, template=rec.template, placeholders=rec.placeholders,
                        class_id=rec.class_id, n_frames=p.n_frames, fps=p.fps, width=p.width, height=p.height,
@@ -110,14 +110,22 @@ def ingest(root: Path, manifests: Path, splits: tuple[str, ...] = ("train", "val
     write_parquet(clips_path(manifests), clips)
     reasons = dict(sorted(Counter(rejects.column("reason").to_pylist()).items()))
     result = IngestResult(len(records), clips.num_rows, rejects.num_rows, reasons)
-    print(summary(result, lay, listed.notes))
+    print(summary(result, lay, listed.notes, rejects.to_pylist()))
     if strict and result.rejected:
         raise StrictError(f"--strict: {result.rejected} clip(s) rejected, see {rejects_path(manifests)}")
     return result
 
 
-def summary(r: IngestResult, lay: L.Layout, notes: list[str] = ()) -> str:
+SHOWN_REJECTS = 20     # rejects named one per line in the summary; all of them are in rejects.parquet
+
+
+def summary(r: IngestResult, lay: L.Layout, notes: list[str] = (), rejects: list[dict] = ()) -> str:
     lines = [f"ingest ({lay.kind} layout, {lay.manifest or lay.root}): listed {r.listed} = accepted {r.accepted} "
              f"+ rejected {r.rejected}"]
     lines += [f"  {reason:>20}: {n}" for reason, n in r.reasons.items()]
+    lines += [f"  rejected {x['id'] or '(no id)'} ({x['path'] or 'no path'}): {x['reason']}: {x['message']}"
+              for x in rejects[:SHOWN_REJECTS]]
+    if len(rejects) > SHOWN_REJECTS:
+        lines.append(f"  ... and {len(rejects) - SHOWN_REJECTS} more rejects: python -m pipeline sql "
+                     f"--manifests MANIFESTS \"SELECT * FROM rejects\"")
     return "\n".join([*lines, *notes])

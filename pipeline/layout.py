@@ -68,6 +68,7 @@ class Record:
     cut: object | None = None      # generic manifests: a `pipeline.source.Cut`
     fps: float | None = None       # generic manifests: a frame folder's rate
     listed_frames: int | None = None   # generic manifests: R3M's `len`, LIV's `num_frames`
+    where: str = ""                # generic manifests: "line N" (or "row N"), which reject messages name
 
 
 def manifest_file(root: Path) -> Path | None:

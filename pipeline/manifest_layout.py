@@ -171,7 +171,7 @@ def hash_split(clip_id: str, val_fraction: float) -> str:
 
 def _record(row: int, where: str, raw: dict, cols: dict, base: Path, val_fraction: float, confine: bool,
             max_chars: int) -> Record:
-    rec = Record(row, "", "")
+    rec = Record(row, "", "", where=where)
     path_value, given = _value(raw, cols["path"]), _value(raw, cols.get("id"))
     rec.id = str(given) if given is not None else (default_id(str(path_value), None) if path_value else "")
     try:

@@ -5,6 +5,8 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:     # one torch thread per worker (and per stage
+    os.environ.setdefault("OMP_NUM_THREADS", "1")                  # the tiny pipeline starts): workers fill the cores
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 sys.path.insert(0, str(Path(__file__).parent))
 

@@ -69,6 +69,7 @@ def tiny_repro(tmp_path_factory, request) -> tuple[Path, str, subprocess.Popen |
     set_params(work, sample__clips=8, index__epochs=2, decode__clips_per_shard=2,
                pretrain__models=["v-gen", "r-r3m-vit"],                    # the two the intent stage scores
                episodic__models=["v-gen"],                                 # (first, current) frame pairs
+               episodic__baselines=["oracle"],          # a random network is a featurizer like v-gen's: no new path
                proxy__grasp__n_train=7, proxy__grasp__n_test=2, proxy__grasp__n_shift=2, proxy__refer__sequences=3,
                evaluate__models=["v-gen", "r-r3m-vit"], evaluate__released=["r-r3m-vit"], evaluate__seeds=2,
                evaluate__baselines__grasp=["oracle", "random", "prior"], evaluate__baselines__refer=["oracle", "random", "random-object"],
@@ -116,8 +117,7 @@ def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
                   "proxy-refer", "evaluate@v-gen-grasp", "evaluate@r-r3m-vit-refer", "evaluate-released@r-r3m-vit-grasp",
                   "baseline-grasp@oracle", "baseline-grasp@prior", "baseline-refer@random-object", "evaluate-blind@v-gen-refer", "calibrate@grasp",
                   "calibrate@refer", "report", "intent", "control@v-gen", "control-baseline@oracle",
-                  "control-baseline@random", "imitate@v-gen", "imitate-baseline@oracle", "imitate-baseline@random",
-                  "imitate-blind"):
+                  "imitate@v-gen", "imitate-baseline@oracle", "imitate-blind"):
         assert f"Running stage '{stage}'" in out
     assert (work / "manifests" / "index" / "epoch-001.parquet").is_file()
     assert sorted(p.name for p in (work / "shards").glob("*.tar"))[0] == "frames-000000.tar"
@@ -129,8 +129,8 @@ def test_every_stage_runs_and_a_second_repro_is_a_noop(tiny_repro):
     assert set(report["grasp"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "oracle", "random", "prior"}
     assert set(report["refer"]) == {"v-gen", "r-r3m-vit", "r-r3m-vit-released", "v-gen-blind", "r-r3m-vit-blind",
                                     "oracle", "random", "random-object"}
-    assert set(report["control"]) == {"v-gen", "oracle", "random"}
-    assert set(report["imitate"]) == {"v-gen", "oracle", "random", "language-blind"}
+    assert set(report["control"]) == {"v-gen", "oracle"}
+    assert set(report["imitate"]) == {"v-gen", "oracle", "language-blind"}
     assert set(report["intent"]) == {"v-gen", "oracle", "random", "time"}
     seeds = {"grasp": 2, "refer": 2, "control": 2, "imitate": 2}
     one_fit = lambda t, r, m: t == "grasp" and m.startswith("probe") and r not in ("prior", "chance")  # noqa: E731

@@ -186,6 +186,7 @@ def test_cli_writes_metrics_and_loads_checkpoints(datasets, tmp_path):
                       *common]) == 2
 
 
+@pytest.mark.slow       # determinism across worker counts: the slow tier's
 @pytest.mark.parametrize("task", ["grasp", "refer"])
 def test_head_seeds_write_the_same_bytes_on_any_worker_count(task, datasets, tmp_path):
     """Seeds trained in worker processes (eval/seeds.py, the DVC stages' --workers) and in this one."""

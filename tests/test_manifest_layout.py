@@ -131,8 +131,11 @@ def test_ingest_keeps_the_good_rows_and_names_every_bad_one(own, tmp_path):
     got = {(r["id"], r["reason"]) for r in rejects}
     assert got == {(i, reason) for i, (_, _, reason) in BAD.items()}
     assert all(r["message"] for r in rejects)
-    line = {r["id"]: r["message"] for r in rejects}["backwards"]
-    assert "line " in line and "start 3 >= end 1" in line
+    messages = {r["id"]: r["message"] for r in rejects}
+    assert messages["backwards"].startswith("line ") and "start 3 >= end 1" in messages["backwards"]
+    assert messages["gone"].startswith("line ") and "not found" in messages["gone"]     # a probe's reject too
+    for i, (_, _, reason) in BAD.items():                                 # the summary names every bad row
+        assert any(l.startswith(f"  rejected {i} (") and f": {reason}: " in l for l in p.stdout.splitlines()), i
     p = run_ingest("--root", manifest, "--manifests", tmp_path / "m2", "--strict")   # the file; not confined
     assert p.returncode == 3 and "--strict" in p.stderr
     assert "outside" not in {r["id"] for r in pq.read_table(tmp_path / "m2" / "rejects.parquet").to_pylist()}
