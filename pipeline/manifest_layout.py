@@ -148,12 +148,14 @@ def _cut(raw: dict, cols: dict) -> Cut | None:
     return Cut(start, end, unit)
 
 
-def _resolve(value: str, base: Path, confine: bool) -> Path:
+def _resolve(value: str, base: Path) -> Path:
     path = Path(os.path.expanduser(value))
-    path = path if path.is_absolute() else base / path
-    if confine and not path.resolve().is_relative_to(base.resolve()):
+    return path if path.is_absolute() else base / path
+
+
+def _confined(path: Path, value: str, base: Path) -> None:
+    if not path.resolve().is_relative_to(base.resolve()):
         raise BadRow(Reason.OUTSIDE_ROOT, f"{value} leaves {base} (--confine)")
-    return path
 
 
 def default_id(path_value: str, cut: Cut | None) -> str:
@@ -174,6 +176,7 @@ def _record(row: int, where: str, raw: dict, cols: dict, base: Path, val_fractio
     rec = Record(row, "", "", where=where)
     path_value, given = _value(raw, cols["path"]), _value(raw, cols.get("id"))
     rec.id = str(given) if given is not None else (default_id(str(path_value), None) if path_value else "")
+    rec.path = _resolve(str(path_value), base) if path_value is not None else None   # a reject keeps its path
     try:
         cut = _cut(raw, cols)
         if given is None and path_value and cut is not None:
@@ -186,7 +189,9 @@ def _record(row: int, where: str, raw: dict, cols: dict, base: Path, val_fractio
             raise BadRow(Reason.INVALID_ID, f"id {rec.id!r}")
         if rec.split not in SPLITS:
             raise BadRow(Reason.INVALID_SPLIT, f"split {rec.split!r}; choose from {', '.join(SPLITS)}")
-        rec.path, rec.cut = _resolve(str(path_value), base, confine), cut
+        rec.cut = cut
+        if confine:
+            _confined(rec.path, str(path_value), base)
         fps = _number(_value(raw, cols.get("fps")), "fps")
         if fps == 0:
             raise BadRow(Reason.MALFORMED_RECORD, "fps 0")

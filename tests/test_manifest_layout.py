@@ -134,6 +134,9 @@ def test_ingest_keeps_the_good_rows_and_names_every_bad_one(own, tmp_path):
     messages = {r["id"]: r["message"] for r in rejects}
     assert messages["backwards"].startswith("line ") and "start 3 >= end 1" in messages["backwards"]
     assert messages["gone"].startswith("line ") and "not found" in messages["gone"]     # a probe's reject too
+    paths = {r["id"]: r["path"] for r in rejects}                        # a reject keeps the path as listed
+    assert paths["outside"] == "../elsewhere/e.mp4" and paths["bad/id"] == paths["dev-split"] == "clips/a.mp4"
+    assert paths["backwards"] == "clips/long.mp4"
     for i, (_, _, reason) in BAD.items():                                 # the summary names every bad row
         assert any(l.startswith(f"  rejected {i} (") and f": {reason}: " in l for l in p.stdout.splitlines()), i
     p = run_ingest("--root", manifest, "--manifests", tmp_path / "m2", "--strict")   # the file; not confined
