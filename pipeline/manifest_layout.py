@@ -36,7 +36,8 @@ from .source import Cut
 
 ALIASES = {"path": ("path", "directory"), "caption": ("caption", "txt", "text"),
            "n_frames": ("n_frames", "len", "num_frames")}
-OPTIONAL = ("id", "split", "start", "end", "start_frame", "end_frame", "fps")
+CUT_COLUMNS = ("start", "end", "start_frame", "end_frame")
+OPTIONAL = ("id", "split", *CUT_COLUMNS, "fps")
 VAL_FRACTION = 0.1
 
 
@@ -122,15 +123,13 @@ def _value(raw: dict, column: str | None) -> Any:
 def _number(value: Any, what: str, integer: bool = False) -> float | int | None:
     if value is None:
         return None
+    reason = Reason.BAD_CUT if what in CUT_COLUMNS else Reason.MALFORMED_RECORD
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise BadRow(Reason.BAD_CUT if what in ("start", "end", "start_frame", "end_frame") else Reason.MALFORMED_RECORD,
-                     f"{what} {value!r} is not a number") from None
+        raise BadRow(reason, f"{what} {value!r} is not a number") from None
     if not math.isfinite(x) or x < 0 or (integer and x != int(x)):
-        kind = "a whole number >= 0" if integer else "a number >= 0"
-        raise BadRow(Reason.BAD_CUT if what in ("start", "end", "start_frame", "end_frame") else Reason.MALFORMED_RECORD,
-                     f"{what} {value!r} is not {kind}")
+        raise BadRow(reason, f"{what} {value!r} is not {'a whole number' if integer else 'a number'} >= 0")
     return int(x) if integer else x
 
 

@@ -15,9 +15,6 @@ from typing import Iterator
 from .frame_folder import folder_frames
 from .video import StreamInfo, iter_frames
 
-UNITS = ("s", "frame")
-
-
 @dataclass(frozen=True)
 class Cut:
     start: float
